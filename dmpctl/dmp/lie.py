@@ -29,7 +29,6 @@ from .basis import centres, widths
 from .errors import DMPError
 from .fitting import fit
 from .formulation import DMPModel, Formulation
-from .multi import fit_multi
 
 # --- quaternion algebra ------------------------------------------------------------------------------
 
@@ -346,6 +345,9 @@ def fit_chart(
     """The discrete DMP of one or several demonstrations given in their own goals' charts (goal y = 0):
     :func:`dmpctl.dmp.fitting.fit`, or :func:`dmpctl.dmp.multi.fit_multi` (mean start, duration, stretched
     mean demonstration) for several."""
+    # here, not at the top: multi imports scipy.interpolate and scipy.ndimage, which make_continuous's users skip
+    from .multi import fit_multi
+
     fm = formulation.discrete()
     if len(series) == 1:
         return fit(*series[0], fm, dof_names=names)

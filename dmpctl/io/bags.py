@@ -40,15 +40,16 @@ import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
 
 from dmpctl.errors import DataError
 from dmpctl.io.robotiq import FT_FRAME_ID, FT_SENSOR_TYPE, register_robotiq
 from dmpctl.scenario import UR_JOINTS
+
+if TYPE_CHECKING:  # rosbags is imported where a bag is read: 0.1 s that a CSV-only convert does not need
+    from rosbags.typesys.store import Typestore
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
@@ -396,6 +397,8 @@ def _layout_agrees(
 
 def default_typestore(ros1: bool) -> Typestore:
     """The typestore used for bags without definitions: Noetic (ROS 1) or Humble (ROS 2) + Robotiq."""
+    from rosbags.typesys import Stores, get_typestore
+
     return register_robotiq(get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE))
 
 
@@ -501,6 +504,8 @@ def read_recording(
 
 
 def _read(path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str | None]) -> Recording:
+    from rosbags.highlevel import AnyReader
+
     with AnyReader([path], default_typestore=fallback) as reader:
         topics = reader.topics
         chosen: dict[str, str | None] = {}

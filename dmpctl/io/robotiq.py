@@ -11,8 +11,10 @@ Both are in the sensor frame (tool0 rotated +90° about z, 41.5 mm along z: ``dm
 
 from __future__ import annotations
 
-from rosbags.typesys import get_types_from_msg
-from rosbags.typesys.store import Typestore
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # rosbags only where a typestore is built (io/bags.py imports this module's constants)
+    from rosbags.typesys.store import Typestore
 
 #: rosbags' normalised type name (a ROS 1 bag stores it as ``robotiq_ft_sensor/ft_sensor``).
 FT_SENSOR_TYPE = "robotiq_ft_sensor/msg/ft_sensor"
@@ -30,6 +32,8 @@ FT_WRENCH_TOPIC = "/robotiq_ft_wrench"
 
 def register_robotiq(typestore: Typestore) -> Typestore:
     """Add ``robotiq_ft_sensor/msg/ft_sensor`` to ``typestore`` (in place) and return it."""
+    from rosbags.typesys import get_types_from_msg
+
     if FT_SENSOR_TYPE not in typestore.fielddefs:
         typestore.register(get_types_from_msg(FT_SENSOR_MSG, FT_SENSOR_TYPE))
     return typestore
