@@ -12,6 +12,7 @@ grid, and batch grids of 1000 and 5000 holes in both output formats.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -220,25 +221,35 @@ def writer_rows(t: np.ndarray, Y: np.ndarray, Yd: np.ndarray, names: list[str]) 
     return rows
 
 
-#: Runs one command and prints its wall time and peak RSS: a small parent, so that the child's peak memory is its
-#: own (a child forked from this benchmark would count this process's pages until its exec).
+#: Runs one command and prints its wall time, peak RSS and CPU time: a small parent, so that the child's peak
+#: memory is its own (a child forked from this benchmark would count this process's pages until its exec).
 _RUN_ONE = (
     "import resource, subprocess, sys, time\n"
     "t0 = time.perf_counter(); rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode\n"
-    "print(time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, rc)"
+    "r = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+    "print(time.perf_counter() - t0, r.ru_maxrss, rc, r.ru_utime + r.ru_stime)"
 )
+#: The environment of a user's shell: Python writes and reuses bytecode (a session that sets
+#: PYTHONDONTWRITEBYTECODE would compile dmpctl's sources in every run, 0.05-0.15 s).
+_USER_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
-def timed(args: list[str], repeat: int = 3) -> tuple[float, float]:
-    """Best wall time [s] of a whole process and its peak resident memory [MB]."""
-    best, peak = float("inf"), 0.0
-    for _ in range(repeat):
-        out = subprocess.run([sys.executable, "-c", _RUN_ONE, *args], capture_output=True, text=True)
-        wall, rss_kb, rc = out.stdout.split()
+def timed(args: list[str], repeat: int = 3) -> tuple[float, float, float, tuple[float, float]]:
+    """Best wall time [s] of a whole process after one warm-up run, its peak resident memory [MB], best CPU
+    time (user + system) [s], and the range of the 1-minute load average over the runs (the machine is shared:
+    wall times scale with it, CPU times much less)."""
+    best, peak, cpu, loads = float("inf"), 0.0, float("inf"), []
+    for k in range(repeat + 1):
+        out = subprocess.run(
+            [sys.executable, "-c", _RUN_ONE, *args], capture_output=True, text=True, env=_USER_ENV
+        )
+        wall, rss_kb, rc, cpu_s = out.stdout.split()
         if int(rc) != 0:
             raise RuntimeError(f"{' '.join(map(str, args))} failed: {out.stderr[-500:]}")
-        best, peak = min(best, float(wall)), max(peak, int(rss_kb) / 1024)
-    return best, peak
+        loads.append(os.getloadavg()[0])
+        if k > 0:  # the first run writes the bytecode caches and warms the file cache
+            best, peak, cpu = min(best, float(wall)), max(peak, int(rss_kb) / 1024), min(cpu, float(cpu_s))
+    return best, peak, cpu, (min(loads), max(loads))
 
 
 def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
@@ -247,26 +258,29 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     d = tmp / "cli"
     rows = []
 
+    cpu_of = {}
+
     def row(name: str, args: list, note: str = "", repeat: int = 3) -> float:
-        sec, mb = timed([str(a) for a in args], repeat)
-        rows.append(
-            {"name": f"whole process: {name}", "value": sec, "unit": "s", "note": f"peak {mb:.0f} MB{note}"}
-        )
+        sec, mb, cpu, (lo, hi) = timed([str(a) for a in args], repeat)
+        rows.append({"name": f"whole process: {name}", "value": sec, "unit": "s",
+                     "note": f"cpu {cpu:.3f} s; load {lo:.1f}-{hi:.1f}; peak {mb:.0f} MB{note}"})  # fmt: skip
+        cpu_of[name] = cpu
         return sec
 
     row("dmpctl --help", [DMPCTL, "--help"])
-    # the floor of every command: the interpreter and what generate imports
-    for what in ("pass", "import numpy", "import numpy, pinocchio", "import jsonschema", "import dmpctl.dmp",
-                 "import scipy.linalg", "import scipy.interpolate"):  # fmt: skip
+    # the floor of every command: the interpreter and what the commands import (generate: numpy, click, rich,
+    # orjson, jsonschema-rs; convert and fit also pandas, scipy.interpolate, Pinocchio)
+    for what in ("pass", "import numpy", "import numpy, pinocchio", "import jsonschema", "import jsonschema_rs",
+                 "import dmpctl.cli", "import dmpctl.cli, dmpctl.stages.generate", "import scipy.linalg",
+                 "import scipy.interpolate", "import pandas"):  # fmt: skip
         row(f"python -c '{what}'", [sys.executable, "-c", what])
     row("dmpctl convert, 8 fixture demos", [DMPCTL, "convert", *DEMOS, "--out", d / "task"])
     tasks = sorted((d / "task").glob("*.csv"))
     row("dmpctl fit --no-plots, 8 demos", [DMPCTL, "fit", *tasks, "--out", d / "model.json", "--no-plots"])
     row("dmpctl fit (with figures), 8 demos", [DMPCTL, "fit", *tasks, "--out", d / "model_fig.json"])
     model = d / "model.json"
-    ours = row(
-        "dmpctl generate --no-plots, 40 holes", [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"]
-    )
+    gen40 = "dmpctl generate --no-plots, 40 holes"
+    ours = row(gen40, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"])
     row("dmpctl generate (with figure), 40 holes", [DMPCTL, "generate", model, "--out", d / "g40f"])
     # the same 40 goals for the movement_primitives script: dmpctl's IK (it has none), its demonstration
     from dmpctl.io.model import load_model
@@ -278,11 +292,11 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     eq = rollout(m.joint, n_steps=int(round(m.joint.tau / m.joint.dt)))
     G, ok = ik_batch(robot, hole_grid(m.taught.hole).positions, m.goal_rotation(), m.taught.q_goal)
     np.savez(d / "mp_input.npz", t=eq.t, demo=eq.y, goals=G[ok], names=np.array(robot.joint_names))
-    theirs = row("movement_primitives 0.9.1 + pandas script, 40 holes",
-                 [sys.executable, ROOT / "bench" / "mp_generate.py", d / "mp_input.npz", d / "mp40"],
+    mp40 = "movement_primitives 0.9.1 + pandas script, 40 holes"
+    theirs = row(mp40, [sys.executable, ROOT / "bench" / "mp_generate.py", d / "mp_input.npz", d / "mp40"],
                  "; configure + open_loop + to_csv per hole, IK given")  # fmt: skip
     rows.append({"name": "whole process: speed-up of dmpctl generate, 40 holes", "value": theirs / ours, "unit": "×",
-                 "note": "target ≥ 10×"})  # fmt: skip
+                 "note": f"target ≥ 10×; wall times of the two rows above; CPU times {cpu_of[mp40] / cpu_of[gen40]:.1f}×"})  # fmt: skip
     for per, fmt in ((200, "csv"), (200, "npz"), (1000, "npz")):
         out = d / f"g{per}{fmt}"
         sec = row(f"dmpctl generate --no-plots --format {fmt}, {5 * per} holes",
