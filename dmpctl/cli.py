@@ -8,6 +8,7 @@ Exit codes: 0 success, 1 bad data or a refused command (one line ``error: FILE[:
 from __future__ import annotations
 
 import functools
+import gc
 import json
 import os
 import sys
@@ -20,6 +21,11 @@ from typing import Any
 # machine: FK of 41,640 configurations 0.13 s with one thread, 0.4-1.3 s with two on a busy 2-core machine.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# Collect cyclic garbage after 50,000 new container objects instead of 700: a command first imports ~350
+# modules (numpy, click, rich, its stages), objects that live as long as the process, and the default
+# threshold runs ~100 collections over them that find nothing (6 % of a 0.25 s `generate`). Cycles are
+# still collected, in batches; the older generations keep their thresholds.
+gc.set_threshold(50_000, *gc.get_threshold()[1:])
 
 import click  # noqa: E402
 from rich.console import Console  # noqa: E402
@@ -27,7 +33,8 @@ from rich.console import Console  # noqa: E402
 from dmpctl import __version__  # noqa: E402
 from dmpctl.errors import DmpctlError  # noqa: E402
 
-console = Console(stderr=True)
+#: No :emoji: codes in what dmpctl prints: rich would load its 4,000-entry emoji table to look for them.
+console = Console(stderr=True, emoji=False)
 
 
 def _fail(message: str) -> None:
@@ -107,7 +114,12 @@ def cli(debug: bool) -> None:
 
 
 def main() -> None:
-    cli(prog_name="dmpctl")
+    try:
+        cli(prog_name="dmpctl")
+    finally:
+        # The process ends here: spare the interpreter its last full collection over every object of the
+        # imports (modules are torn down by reference counting all the same; ~4 % of `generate`).
+        gc.freeze()
 
 
 # the commands register themselves on import

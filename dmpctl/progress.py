@@ -19,13 +19,13 @@ from rich.progress import (
 @contextlib.contextmanager
 def progress_bar(quiet: bool = False) -> Iterator[Progress]:
     """A Progress on stderr; ``quiet`` (or a non-terminal stderr) hides it but keeps the same API."""
-    console = Console(stderr=True, quiet=quiet)
+    console = Console(stderr=True, quiet=quiet, emoji=False)
     columns = (
-        TextColumn("[bold]{task.description}"),
+        TextColumn("{task.description}", style="bold", markup=False),  # no markup: no emoji table (cli.py)
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
-        TextColumn("eta"),
+        TextColumn("eta", markup=False),
         TimeRemainingColumn(),  # from the rate since the start (a resumed sweep starts at what was done)
     )
     with Progress(*columns, console=console, transient=True) as progress:
