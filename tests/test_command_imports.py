@@ -22,6 +22,7 @@ NOT_FOR_GENERATE = (
     "rosbags",
     "mujoco",
     "rich._emoji_codes",  # rich's 4,000-entry emoji table: dmpctl prints no :emoji: codes
+    "rich.progress",  # stderr is not a terminal here: rich would draw no bar, so none is made
 )
 
 _RUN = (

@@ -81,8 +81,8 @@ def final_approach(robot, Q: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray,
     """Tool point at the end and :func:`axis_deviation` of each joint trajectory Q (k, T, n) to ``goals`` (k, 3).
 
     Forward kinematics of only the last samples, doubled until they reach above the final approach (the
-    result equals axis_deviation of the whole path), by the UR's DH chain where there is one
-    (:meth:`UrGeometry.tcp_positions`, 6x faster than the general chain).
+    result equals axis_deviation of the whole path; each round adds only the samples before the last), by
+    the UR's DH chain where there is one (:meth:`UrGeometry.tcp_positions`, 6x faster than the general chain).
     """
     k, T, n = Q.shape
     ur = robot.ur
@@ -90,16 +90,17 @@ def final_approach(robot, Q: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray,
     end = np.empty((k, 3))
     dev = np.empty(k)
     todo = np.arange(k)
-    w = min(T, 128)
+    tail, w = np.empty((k, 0, 3)), 0  # tool points of the last w samples of the holes still to do
     while todo.size:
-        p = tcp(Q[todo, T - w :].reshape(-1, n)).reshape(len(todo), w, 3)
-        above = p[:, 0, 2] > goals[todo, 2] + APPROACH_HEIGHT
+        w_next = min(T, max(128, 2 * w))
+        more = tcp(Q[todo, T - w_next : T - w].reshape(-1, n)).reshape(len(todo), w_next - w, 3)
+        tail, w = np.concatenate([more, tail], axis=1), w_next
+        above = tail[:, 0, 2] > goals[todo, 2] + APPROACH_HEIGHT
         done = above | (w == T)
         for j in np.flatnonzero(done):
-            end[todo[j]] = p[j, -1]
-            dev[todo[j]] = axis_deviation(p[j], goals[todo[j]])
-        todo = todo[~done]
-        w = min(T, 2 * w)
+            end[todo[j]] = tail[j, -1]
+            dev[todo[j]] = axis_deviation(tail[j], goals[todo[j]])
+        todo, tail = todo[~done], tail[~done]
     return end, dev
 
 
