@@ -74,12 +74,6 @@ def staged_dir(out: str | Path) -> Iterator[Path]:
                 target.mkdir(parents=True, exist_ok=True)
             else:
                 target.parent.mkdir(parents=True, exist_ok=True)
-                # Unlinked first: renaming onto an existing file makes ext4 (auto_da_alloc) start writing the
-                # new file out at once, 5-15 ms per 40 hole CSVs of a rerun on a busy machine. The outputs
-                # are atomic against a failed or killed command (never half-written), not durable against
-                # power loss (nothing here fsyncs), as a fresh output directory always was.
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(target)
                 os.replace(item, target)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
