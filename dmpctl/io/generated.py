@@ -16,17 +16,19 @@ reader checks them against the manifest (time step, hole ids, columns).
 from __future__ import annotations
 
 import functools
-import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
 from dmpctl.errors import DataError
 from dmpctl.io.schema import load_schema, read_json
 from dmpctl.scenario import UR_JOINTS
+
+if TYPE_CHECKING:
+    import zipfile  # imported where an NPZ is written or read: CSV grids do without it
 
 FORMATS = ("csv", "npz")
 NPZ_FILE = "trajectories.npz"
@@ -85,6 +87,8 @@ class NpzTrajectoryWriter:
         self.hole_ids += [int(h) for h in hole_ids]
 
     def close(self) -> Path:
+        import zipfile
+
         self._raw.close()
         shape = (len(self.hole_ids), len(self.t), len(self.columns))
         try:
@@ -231,6 +235,8 @@ def _npz(path: Path) -> _Npz:
 
 def _open_npz(path: Path) -> _Npz:
     """Open and check ``trajectories.npz`` (schemas/trajectories.schema.json)."""
+    import zipfile
+
     rules = load_schema("trajectories")["x-dmpctl"]["arrays"]
     try:
         with zipfile.ZipFile(path) as zf:

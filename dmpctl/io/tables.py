@@ -166,8 +166,12 @@ def csv_bytes(names: Sequence[str], columns: Sequence[np.ndarray], schema_name: 
     header = (",".join(names) + "\n").encode()
     if not cols or len(cols[0]) == 0:
         return header
+    if any(c.shape != cols[0].shape for c in cols) or cols[0].ndim != 1:
+        raise ValueError(f"{schema_name} table: columns of unequal length or not 1-D")
     if all(c.dtype.kind == "f" for c in cols):
-        data = np.ascontiguousarray(np.column_stack(cols), dtype=np.float64)
+        data = np.empty((len(cols[0]), len(cols)))
+        for j, c in enumerate(cols):  # one strided copy per column (column_stack copies row by row)
+            data[:, j] = c
         if not np.isfinite(data).all():
             raise ValueError(f"{schema_name} table contains NaN/inf")
         # one flat JSON array "[v,v,...]": every separator is a comma; every len(cols)-th becomes the newline
