@@ -68,3 +68,12 @@ def test_command_process_collects_rarely_and_skips_the_last_collection(pipeline,
     run = run_main("generate", pipeline["model"], "--out", tmp_path / "holes", "--no-plots")
     assert run["threshold"] >= 10_000
     assert run["frozen"] > 0
+
+
+def test_fit_imports_no_dtw_filter(pipeline, tmp_path):
+    """scipy.ndimage smooths DTW time maps only (fit --align dtw); the default fit does without it."""
+    tasks = sorted(pipeline["task"].glob("*.csv"))
+    run = run_main("fit", *tasks, "--out", tmp_path / "model.json", "--no-plots")
+    assert run["code"] == 0
+    assert not loaded(run["modules"], "scipy.ndimage")
+    assert not loaded(run["modules"], "matplotlib")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.ndimage import convolve1d
 
 from dmpctl.dmp.errors import DMPError
 
@@ -131,6 +130,8 @@ def smooth_monotone(k: np.ndarray, sigma: float) -> np.ndarray:
     sequence stays non-decreasing) and convolved with a non-negative symmetric kernel (which preserves
     monotonicity, and the end values exactly by the symmetry of the padding).
     """
+    from scipy.ndimage import convolve1d  # DTW alignment only (0.03-0.06 s to import for every fit)
+
     k = np.asarray(k, dtype=float)
     if sigma <= 0 or len(k) < 3:
         return k.copy()

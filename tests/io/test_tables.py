@@ -102,3 +102,34 @@ def test_raw_accepts_any_numeric_columns(tmp_path):
     p = write(tmp_path, pd.DataFrame({"t": t}).to_csv(index=False))
     with pytest.raises(DataError, match="data column"):
         read_table(p, "raw")
+
+
+#: Cells the one-pass float reader and the cell-by-cell reader must turn into the same float64 (spaces,
+#: quotes, a tab, the smallest normal, 2**53 + 1, a long decimal, 1e23 (a classic rounding case), near max).
+HARD_CELLS = [" 1.5 ", '"2"', "3e-3\t", "2.2250738585072011e-308", "9007199254740993",
+              "0.1000000000000000055511151231257827", "1e23", "8.98846567431158e307", "-0"]  # fmt: skip
+
+
+def test_one_pass_reader_gives_the_cell_readers_floats():
+    """read_table parses a clean table in one pass (io/tables.py _read_finite) and only a table with a bad
+    cell cell by cell: both must give the same floats, bit for bit (against Python's float as a third)."""
+    from pathlib import Path
+
+    from dmpctl.io.tables import _read_finite, _read_raw, _to_numeric
+
+    text = "t,a\n" + "".join(f"{i},{c}\n" for i, c in enumerate(HARD_CELLS))
+    fast = _read_finite(text, [])
+    slow = _to_numeric(_read_raw(Path("x.csv"), text), Path("x.csv"))
+    truth = np.array([float(c.strip().strip('"')) for c in HARD_CELLS])
+    assert fast is not None
+    assert fast["a"].to_numpy().tobytes() == slow["a"].to_numpy().tobytes() == truth.tobytes()
+
+
+@pytest.mark.parametrize("cell", ["", "nan", "inf", "abc", "1_000", "2.5"])
+def test_one_pass_reader_leaves_bad_cells_to_the_cell_reader(cell):
+    """Whatever the one-pass reader cannot take as a finite number (or an integral id) it hands on, so the
+    message names the cell as before."""
+    from dmpctl.io.tables import _read_finite
+
+    assert _read_finite(f"hole_id,a\n1,{cell}\n", []) is None or cell == "2.5"
+    assert _read_finite(f"hole_id,a\n{cell},1\n", ["hole_id"]) is None
