@@ -3,8 +3,9 @@
 * :func:`plot_hole_map`: the holes in the xy plane around the taught hole, green where the insertion
   succeeded, red (one marker per failure class) where it failed: thesis Fig. 4.8 (positional) and 4.9
   (hybrid position/force).
-* :func:`plot_success_vs_radius`: success ratio against the distance from the taught hole for every
-  strategy (Fig. 4.10).
+* :func:`plot_rates_vs_radius`: success rate against the distance from the taught hole for every strategy,
+  with Wilson 95 % error bars (thesis Fig. 4.10, with the uncertainty one run of 8 holes per radius has);
+  evaluate and sweep draw the same figure.
 * :func:`plot_success_vs_yaw`: success ratio against how far the hole is turned about the vertical, |yaw|,
   for every strategy (holes binned by |yaw|).
 * :func:`plot_traces`: force and insertion depth over time for a few episodes, strategies side by side.
@@ -31,6 +32,7 @@ import numpy as np  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from dmpctl.io.atomic import atomic_write_bytes  # noqa: E402
+from dmpctl.report.rates import POOLED  # noqa: E402
 
 #: Marker and colour per outcome class: success green, failures in reds/oranges with distinct markers.
 REASON_STYLE: dict[str, tuple[str, str, str]] = {
@@ -60,6 +62,12 @@ STRATEGY_STYLE = {
     "align": ("#ff7f0e", "P", "search + align (square peg)"),
 }
 _NOT_RUN = ("x", "#bbbbbb", "not generated")
+_EXTRA_COLOURS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+
+
+def strategy_style(strategy: str, k: int) -> tuple[str, str, str]:
+    """(colour, marker, legend) of a strategy; one a plugin adds gets the k-th spare colour."""
+    return STRATEGY_STYLE.get(strategy, (_EXTRA_COLOURS[k % len(_EXTRA_COLOURS)], "^D<>v"[k % 5], strategy))
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -130,26 +138,36 @@ def plot_hole_map(
     return _save(fig, path)
 
 
-def plot_success_vs_radius(path: Path, per_radius: Sequence[Mapping[str, Any]]) -> Path:
-    """Success ratio [%] against radius [mm], one line per strategy (``per_radius`` rows of the summary)."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    strategies = [s for s in STRATEGY_STYLE if any(r["strategy"] == s for r in per_radius)]
-    strategies += sorted({r["strategy"] for r in per_radius} - set(strategies))
-    for s in strategies:
-        pts = sorted((float(r["radius_mm"]), 100.0 * float(r["ratio"]), r["successes"], r["n"])
-                     for r in per_radius if r["strategy"] == s)  # fmt: skip
-        color, marker, label = STRATEGY_STYLE.get(s, ("0.3", "^", s))
-        ax.plot(
-            [p[0] for p in pts], [p[1] for p in pts], marker=marker, ms=7, lw=1.8, color=color, label=label
+def plot_rates_vs_radius(path: Path, table: Sequence[Mapping[str, Any]], strategies: Sequence[str]) -> Path:
+    """Rate [%] against radius with asymmetric Wilson error bars; strategies side by side at each radius."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.4))
+    radii = sorted({float(r["radius_mm"]) for r in table if r["radius_mm"] != POOLED})
+    step = min(np.diff(radii)) if len(radii) > 1 else 30.0
+    width = 0.12 * step
+    for k, s in enumerate(strategies):
+        rows = sorted((r for r in table if r["strategy"] == s and r["radius_mm"] != POOLED),
+                      key=lambda r: float(r["radius_mm"]))  # fmt: skip
+        if not rows:
+            continue
+        x = np.array([float(r["radius_mm"]) for r in rows]) + (k - (len(strategies) - 1) / 2) * width
+        y = np.array([100 * r["rate"] for r in rows])
+        err = np.array(
+            [
+                [100 * (r["rate"] - r["ci_low"]) for r in rows],
+                [100 * (r["ci_high"] - r["rate"]) for r in rows],
+            ]
         )
-        for x, y, k, n in pts:
-            dy = {"hybrid": 7, "search": 17, "ilc": -23}.get(s, -13)
-            ax.annotate(f"{k}/{n}", (x, y), xytext=(0, dy), textcoords="offset points",
-                        ha="center", fontsize=8, color=color)  # fmt: skip
-    ax.set_ylim(-8, 112)
+        color, marker, label = strategy_style(s, k)
+        ax.errorbar(x, y, yerr=err, marker=marker, ms=7, lw=1.6, capsize=4, color=color, label=label)
+        for xi, yi, r in zip(x, y, rows, strict=True):
+            ax.annotate(f"{r['successes']}/{r['n']}", (xi, yi), xytext=(7, -3), textcoords="offset points",
+                        fontsize=7, color=color)  # fmt: skip
+    ax.set_ylim(-5, 105)
+    ax.set_xlim(radii[0] - 0.5 * step, radii[-1] + 0.5 * step)
+    ax.set_xticks(radii)
     ax.set_xlabel("distance of the hole from the taught hole [mm]")
     ax.set_ylabel("successful insertions [%]")
-    ax.set_title("Generalisation: success against distance")
+    ax.set_title("Success against distance, with Wilson 95 % intervals")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=9)
     return _save(fig, path)

@@ -116,12 +116,13 @@ def sweep_report(out_dir: Path, summary: Mapping[str, Any], first_cell: Path) ->
     """OUT/report.html of a sweep (and its figures in OUT/figures/); ``first_cell``: the learned cell whose
     model and generate figures it shows."""
     from dmpctl.report import sweep_figures as sf
+    from dmpctl.report.evaluation import plot_rates_vs_radius
 
     out_dir = Path(out_dir)
     fig_dir = out_dir / "figures"
     strategies = summary["strategies"]
     figs = [
-        sf.plot_rates_vs_radius(fig_dir / "success_vs_radius.png", summary["summary"], strategies),
+        plot_rates_vs_radius(fig_dir / "success_vs_radius.png", summary["summary"], strategies),
         sf.plot_hole_rates(fig_dir / "hole_maps.png", summary["holes"], strategies),
         sf.plot_reasons(fig_dir / "reasons.png", summary["reasons"], strategies),
         sf.plot_cells(fig_dir / "cells.png", summary["per_cell"], summary["robots"], summary["teachers"], strategies),

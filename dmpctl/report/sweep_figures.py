@@ -1,7 +1,7 @@
 """Figures of a sweep: rates with their uncertainty, where the holes fail, why, and how cells differ.
 
-* :func:`plot_rates_vs_radius`: success rate against radius per strategy with Wilson 95 % error bars
-  (thesis Fig. 4.10, with the uncertainty a single run cannot show);
+* :func:`plot_rates_vs_radius` (from ``report/evaluation.py``, evaluate draws the same): success rate against
+  radius per strategy with Wilson 95 % error bars;
 * :func:`plot_hole_rates`: every hole of the grid coloured by its success rate over all robots and teachers,
   one panel per strategy (Fig. 4.8/4.9 for a study);
 * :func:`plot_reasons`: failure reasons per strategy, stacked;
@@ -19,48 +19,6 @@ from typing import Any
 import numpy as np
 
 from dmpctl.report.evaluation import REASON_STYLE, STRATEGY_STYLE, _save, plt
-from dmpctl.report.rates import POOLED
-
-_EXTRA_COLOURS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
-
-
-def _strategy_style(strategy: str, k: int) -> tuple[str, str, str]:
-    return STRATEGY_STYLE.get(strategy, (_EXTRA_COLOURS[k % len(_EXTRA_COLOURS)], "^D<>v"[k % 5], strategy))
-
-
-def plot_rates_vs_radius(path: Path, table: Sequence[Mapping[str, Any]], strategies: Sequence[str]) -> Path:
-    """Rate [%] against radius with asymmetric Wilson error bars; strategies side by side at each radius."""
-    fig, ax = plt.subplots(figsize=(7.0, 4.4))
-    radii = sorted({float(r["radius_mm"]) for r in table if r["radius_mm"] != POOLED})
-    step = min(np.diff(radii)) if len(radii) > 1 else 30.0
-    width = 0.12 * step
-    for k, s in enumerate(strategies):
-        rows = sorted((r for r in table if r["strategy"] == s and r["radius_mm"] != POOLED),
-                      key=lambda r: float(r["radius_mm"]))  # fmt: skip
-        if not rows:
-            continue
-        x = np.array([float(r["radius_mm"]) for r in rows]) + (k - (len(strategies) - 1) / 2) * width
-        y = np.array([100 * r["rate"] for r in rows])
-        err = np.array(
-            [
-                [100 * (r["rate"] - r["ci_low"]) for r in rows],
-                [100 * (r["ci_high"] - r["rate"]) for r in rows],
-            ]
-        )
-        color, marker, label = _strategy_style(s, k)
-        ax.errorbar(x, y, yerr=err, marker=marker, ms=7, lw=1.6, capsize=4, color=color, label=label)
-        for xi, yi, r in zip(x, y, rows, strict=True):
-            ax.annotate(f"{r['successes']}/{r['n']}", (xi, yi), xytext=(7, -3), textcoords="offset points",
-                        fontsize=7, color=color)  # fmt: skip
-    ax.set_ylim(-5, 105)
-    ax.set_xlim(radii[0] - 0.5 * step, radii[-1] + 0.5 * step)
-    ax.set_xticks(radii)
-    ax.set_xlabel("distance of the hole from the taught hole [mm]")
-    ax.set_ylabel("successful insertions [%]")
-    ax.set_title("Success against distance, with Wilson 95 % intervals")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=9)
-    return _save(fig, path)
 
 
 def plot_hole_rates(path: Path, holes: Sequence[Mapping[str, Any]], strategies: Sequence[str]) -> Path:

@@ -348,8 +348,9 @@ def evaluate(
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out_dir / "results.csv", _results_csv(rows))
     figures: list[str] = []
+    rates = rate_table(final_attempts(rows), strategies)  # iterative strategies: their last attempt
     if plots:
-        figures = _figures(out_dir, docs, rows, per_radius, strategies, not_run)
+        figures = _figures(out_dir, docs, rows, rates, strategies, not_run)
     summary = {
         "format": "dmpctl.summary",
         "version": 1,
@@ -358,7 +359,7 @@ def evaluate(
         "per_radius": per_radius,
         "overall": overall,
         "reasons": reasons,
-        "rates": rate_table(final_attempts(rows), strategies),  # iterative strategies: their last attempt
+        "rates": rates,
         "confidence": CONFIDENCE,
         "plan": {k: plan[k] for k in ("planned", "found", "complete")},
         "criteria": docs[0]["criteria"] if docs else {},
@@ -396,15 +397,15 @@ def _figures(
     out_dir: Path,
     docs: Sequence[dict[str, Any]],
     rows: Sequence[dict[str, Any]],
-    per_radius: Sequence[dict[str, Any]],
+    rates: Sequence[dict[str, Any]],
     strategies: Sequence[str],
     not_run: Sequence[dict[str, Any]],
 ) -> list[str]:
     from dmpctl.report.evaluation import (
         plot_convergence,
         plot_hole_map,
+        plot_rates_vs_radius,
         plot_search_paths,
-        plot_success_vs_radius,
         plot_success_vs_yaw,
         plot_traces,
     )
@@ -413,7 +414,7 @@ def _figures(
     for s in strategies:
         mine = [r for r in final_attempts(rows) if r["strategy"] == s]
         figures.append(str(plot_hole_map(out_dir / f"hole_map_{s}.png", mine, s, not_run)))
-    figures.append(str(plot_success_vs_radius(out_dir / "success_vs_radius.png", per_radius)))
+    figures.append(str(plot_rates_vs_radius(out_dir / "success_vs_radius.png", rates, strategies)))
     if any(r["yaw_deg"] != 0.0 for r in rows):  # holes turned about the vertical
         figures.append(str(plot_success_vs_yaw(out_dir / "success_vs_yaw.png", final_attempts(rows))))
     episodes = []

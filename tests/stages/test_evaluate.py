@@ -199,3 +199,34 @@ def test_duplicate_episode_and_empty_run_are_refused(runs, tmp_path):
     empty.mkdir()
     with pytest.raises(DataError, match="no execution logs"):
         evaluate([empty], tmp_path / "report")
+
+
+def test_success_figure_draws_the_wilson_interval_of_every_radius(runs, tmp_path, monkeypatch):
+    """evaluate's success-vs-radius figure has error bars, and they are the Wilson intervals of summary.csv
+    (recomputed here from the counts: 3 of 4 at 30 mm → (30.1 %, 95.4 %), the closed form of the score interval)."""
+    import matplotlib.axes
+
+    drawn = []
+    original = matplotlib.axes.Axes.errorbar
+
+    def spy(self, x, y, yerr=None, **kw):
+        drawn.append((kw.get("label"), np.asarray(x), np.asarray(y), np.asarray(yerr)))
+        return original(self, x, y, yerr=yerr, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "errorbar", spy)
+    evaluate(runs, tmp_path / "report")
+    table = pd.read_csv(tmp_path / "report" / "summary.csv")
+    assert {d[0] for d in drawn} == {"position control", "hybrid position/force"}
+    z = 1.959963984540054
+    for label, _x, y, yerr in drawn:
+        strategy = "positional" if label == "position control" else "hybrid"
+        mine = table[(table.strategy == strategy) & (table.radius_mm != "all")].sort_values("radius_mm")
+        k, n = mine.successes.to_numpy(), mine.n.to_numpy()
+        p = k / n
+        centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+        half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
+        np.testing.assert_allclose(y, 100 * p)
+        np.testing.assert_allclose(yerr[0], 100 * (p - (centre - half)), atol=1e-9)
+        np.testing.assert_allclose(yerr[1], 100 * (centre + half - p), atol=1e-9)
+    low = table[(table.strategy == "positional") & (table.radius_mm == "30")].ci_low.item()
+    assert abs(low - 0.3006) < 1e-3
