@@ -159,10 +159,12 @@ def plot_rates_vs_radius(path: Path, table: Sequence[Mapping[str, Any]], strateg
         )
         color, marker, label = strategy_style(s, k)
         ax.errorbar(x, y, yerr=err, marker=marker, ms=7, lw=1.6, capsize=4, color=color, label=label)
-        for xi, yi, r in zip(x, y, rows, strict=True):
-            ax.annotate(f"{r['successes']}/{r['n']}", (xi, yi), xytext=(7, -3), textcoords="offset points",
-                        fontsize=7, color=color)  # fmt: skip
-    ax.set_ylim(-5, 105)
+        # k/n upright in a band above 100 %, never over a line or a bar of the strategies side by side
+        for xi, r in zip(x, rows, strict=True):
+            ax.annotate(f"{r['successes']}/{r['n']}", (xi, 100), xytext=(0, 7), textcoords="offset points",
+                        ha="center", va="bottom", rotation=90, fontsize=7, color=color)  # fmt: skip
+    ax.set_ylim(-5, 118)
+    ax.set_yticks(range(0, 101, 20))
     ax.set_xlim(radii[0] - 0.5 * step, radii[-1] + 0.5 * step)
     ax.set_xticks(radii)
     ax.set_xlabel("distance of the hole from the taught hole [mm]")
