@@ -111,4 +111,4 @@ def main() -> None:
 
 
 # the commands register themselves on import
-from dmpctl import cli_sweep, commands  # noqa: E402,F401
+from dmpctl import commands  # noqa: E402,F401

@@ -123,7 +123,7 @@ def test_execute_cli_runs_a_strategy_and_logs_it(gen, tmp_path, strategy):
 
 
 def test_the_insertion_depth_default_and_a_task_too_shallow_to_judge(gen):
-    from dmpctl.commands import TASK_DEPTH_MM
+    from dmpctl.commands.run import TASK_DEPTH_MM
     from dmpctl.scenario import DEFAULT_TASK_DEPTH
 
     assert 1000 * DEFAULT_TASK_DEPTH == TASK_DEPTH_MM  # --help's number is the scenario's (30 mm)

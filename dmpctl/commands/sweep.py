@@ -142,7 +142,7 @@ def sweep(robots, teachers, strategy, radii, per_circle, demos, space, basis, sc
     """
     import dataclasses
 
-    from dmpctl.commands import DEFAULT_SIM_STRATEGIES
+    from dmpctl.commands.run import DEFAULT_SIM_STRATEGIES
     from dmpctl.stages.pipeline import StudySettings
     from dmpctl.stages.sweep import SweepPlan, read_plan
     from dmpctl.stages.sweep import sweep as run

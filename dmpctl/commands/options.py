@@ -1,0 +1,75 @@
+"""Options and parsing shared by the stage commands (:mod:`dmpctl.commands.learn`, :mod:`dmpctl.commands.run`)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+
+def float_list(text: str | None, name: str, n: int | None = None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.replace(" ", "").split(",") if v != "")
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated numbers, got {text!r}", param_hint=name) from None
+    if n is not None and len(values) != n:
+        raise click.BadParameter(f"expected {n} comma-separated numbers, got {len(values)}", param_hint=name)
+    return values
+
+
+def robot_options(func: Any) -> Any:
+    """--urdf/--base-frame/--tip-frame/--tcp, shared by every command that needs kinematics."""
+    func = click.option(
+        "--tcp",
+        default=None,
+        metavar="X,Y,Z",
+        help="Tool point in the tip frame [m] (default: the peg tip of the fixtures, 0,0,0.15).",
+    )(func)
+    func = click.option(
+        "--tip-frame", default="tool0", show_default=True, help="Tool flange frame of the URDF."
+    )(func)
+    func = click.option(
+        "--base-frame", default="base", show_default=True, help="Robot base frame of the URDF."
+    )(func)
+    func = click.option(
+        "--urdf",
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        default=None,
+        help="Robot URDF (default: UR5 of example-robot-data).",
+    )(func)
+    return func
+
+
+def load_robot(urdf: Path | None, base_frame: str, tip_frame: str, tcp: str | None) -> Any:
+    from dmpctl.robot.model import RobotModel
+    from dmpctl.scenario import TCP_DEFAULT
+
+    tcp_xyz = float_list(tcp, "--tcp", 3) or TCP_DEFAULT
+    return RobotModel.load(urdf=urdf, base_frame=base_frame, tip_frame=tip_frame, tcp=tcp_xyz)
+
+
+ROBOT_SEED_HELP = (
+    "sim: which simulated robot (its calibration error and hole-estimate error); "
+    "record and execute must use the same one, as demonstrations and executions share one real robot."
+)
+
+
+#: The pegs (dmpctl.pegs.PEGS; spelled out so that --help needs no import).
+PEG_CHOICES = ("round", "square")
+
+
+def peg_option(func: Any) -> Any:
+    """--peg: which peg and hole the cell has (the files say which one they were made for)."""
+    return click.option(
+        "--peg", type=click.Choice(PEG_CHOICES), default="round", show_default=True,
+        help="The peg and hole: the thesis's round one or the DMP lecture's square one (10 mm peg, 10.8 mm hole).",
+    )(func)  # fmt: skip
+
+
+def command_line() -> str:
+    return shlex.join(["dmpctl", *sys.argv[1:]])
