@@ -8,6 +8,7 @@ space and passed on as that object; nothing downstream indexes the JSON.
 from __future__ import annotations
 
 import datetime as dt
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -195,7 +196,7 @@ class Fitted:
 
 
 @dataclass
-class Model:
+class Model(ABC):
     """The part of ``model.json`` every space has; each space adds its DMPs (``models/<space>.py``).
 
     A space implements :meth:`fit` (demonstration files → model), :meth:`body`/:meth:`from_doc` (its part of
@@ -214,17 +215,19 @@ class Model:
 
     # ------------------------------------------------------------------ fit
     @classmethod
+    @abstractmethod
     def fit(cls, inputs: list[Path], options: FitOptions, robot: Any, step: Callable[[], None]) -> Fitted:
-        raise NotImplementedError
+        """Learn the space's model from demonstration files (``step`` advances the progress bar)."""
 
     # ------------------------------------------------------------------ file
+    @abstractmethod
     def body(self) -> dict[str, Any]:
         """The space's own part of the model JSON (``dmps`` and whatever else it records)."""
-        raise NotImplementedError
 
     @classmethod
+    @abstractmethod
     def from_doc(cls, doc: dict[str, Any], path: Path) -> Model:
-        raise NotImplementedError
+        """The model read back from its validated JSON document (``path`` names it in errors)."""
 
     # ------------------------------------------------------------------ generate
     def makes_holes(self, options: GenerateOptions, path: Path) -> bool:
