@@ -7,11 +7,13 @@ each CSV writer at hand (the choice of io/tables.py).
 Whole process (``dmpctl`` commands in a fresh interpreter, best of 3, peak RSS from ``wait4``), side by side
 with ``bench/mp_generate.py``, a plain movement_primitives + pandas script that configures, rolls out and
 writes the same 40 CSVs: ``--help``, convert and fit on the 8 fixture demonstrations, generate on the thesis
-grid, and batch grids of 1000 and 5000 holes in both output formats.
+grid, and batch grids of 1000 and 5000 holes in both output formats. Beside convert, fit and generate, the
+time of importing alone what each of them imports (in its order): the share of a command that is importing.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -252,6 +254,27 @@ def timed(args: list[str], repeat: int = 3) -> tuple[float, float, float, tuple[
     return best, peak, cpu, (min(loads), max(loads))
 
 
+#: Runs a dmpctl command in-process as its console script does and writes the modules it loaded, in the order
+#: they were imported (to time those imports alone: what share of a command is importing).
+_MODULES_OF = (
+    "import json, sys\n"
+    "out = sys.argv[1]; sys.argv = ['dmpctl', *sys.argv[2:]]\n"
+    "from dmpctl.cli import main\n"
+    "try:\n    main()\nexcept SystemExit:\n    pass\n"
+    "open(out, 'w').write(json.dumps([m for m in sys.modules if all(p.isidentifier() for p in m.split('.'))]))\n"
+)
+
+
+def import_script(args: list, path: Path) -> Path:
+    """A script that imports, in order, what the dmpctl command ``args`` imports (and does nothing else)."""
+    modules = path.with_suffix(".json")
+    subprocess.run([sys.executable, "-c", _MODULES_OF, modules, *map(str, args)], capture_output=True,
+                   env=_USER_ENV, check=True)  # fmt: skip
+    lines = [f"try:\n    import {m}\nexcept Exception:\n    pass" for m in json.loads(modules.read_text())]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     from dmpctl.robot.ik import ik_batch
 
@@ -274,13 +297,24 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
                  "import dmpctl.cli", "import dmpctl.cli, dmpctl.stages.generate", "import scipy.linalg",
                  "import scipy.interpolate", "import pandas"):  # fmt: skip
         row(f"python -c '{what}'", [sys.executable, "-c", what])
-    row("dmpctl convert, 8 fixture demos", [DMPCTL, "convert", *DEMOS, "--out", d / "task"])
+
+    def with_imports(name: str, args: list) -> float:
+        """The command's row, then the row of its imports alone (the share of it that is importing)."""
+        sec = row(name, args)
+        script = import_script(args[1:], d / f"imports_{args[1]}.py")
+        imp = row(f"imports alone of {name}", [sys.executable, script])
+        rows[-1]["note"] += f"; {imp / sec:.0%} of the command"
+        return sec
+
+    with_imports("dmpctl convert, 8 fixture demos", [DMPCTL, "convert", *DEMOS, "--out", d / "task"])
     tasks = sorted((d / "task").glob("*.csv"))
-    row("dmpctl fit --no-plots, 8 demos", [DMPCTL, "fit", *tasks, "--out", d / "model.json", "--no-plots"])
+    with_imports(
+        "dmpctl fit --no-plots, 8 demos", [DMPCTL, "fit", *tasks, "--out", d / "model.json", "--no-plots"]
+    )
     row("dmpctl fit (with figures), 8 demos", [DMPCTL, "fit", *tasks, "--out", d / "model_fig.json"])
     model = d / "model.json"
     gen40 = "dmpctl generate --no-plots, 40 holes"
-    ours = row(gen40, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"])
+    ours = with_imports(gen40, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"])
     row("dmpctl generate (with figure), 40 holes", [DMPCTL, "generate", model, "--out", d / "g40f"])
     # the same 40 goals for the movement_primitives script: dmpctl's IK (it has none), its demonstration
     from dmpctl.io.model import load_model
