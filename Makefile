@@ -7,7 +7,7 @@ DEMO := build/demo
 # offscreen rendering of the MuJoCo scene (EGL through Mesa's software renderer)
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 
-.PHONY: install system-deps browser demo demo-square study demo-fixtures test lint format bench fixtures clean
+.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test lint format bench fixtures clean
 
 install: $(STAMP)
 
@@ -79,6 +79,11 @@ demo: install
 study: install
 	rm -rf build/study
 	$(BIN)/dmpctl sweep --robots 0-2 --teachers 1-2 --strategy positional,hybrid,search --out build/study --workers 2
+
+# The square peg on ten simulated robots (README "The square peg"): 1200 episodes, ~25 min on 2 cores.
+study-square: install
+	rm -rf build/study-square
+	$(BIN)/dmpctl sweep --robots 0-9 --teachers 1 --peg square --yaw-spread 15 --strategy positional,hybrid,align --out build/study-square --workers 2
 
 # The DMP lecture's square peg (10 mm in a 10.8 mm hole) at holes turned by up to ±15°: the trajectories turned
 # with each hole (positional, hybrid, search, align), then the ablation that leaves the whole turn to align.
