@@ -106,7 +106,9 @@ def read_table(path: str | Path, schema_name: str) -> pd.DataFrame:
         raise DataError(path, f"duplicate column(s): {', '.join(dup)}")
     missing = [c for c in schema.get("required", []) if c not in cols]
     if missing:
-        raise DataError(path, f"missing required column(s): {', '.join(missing)}")
+        hint = next((f" (the header is {cols[0]!r}: columns must be separated by commas, not {sep!r})"
+                     for sep in (";", "\t", "|") if len(cols) == 1 and sep in cols[0]), "")  # fmt: skip
+        raise DataError(path, f"missing required column(s): {', '.join(missing)}{hint}")
     if schema.get("additionalProperties", True) is False:
         known = set(schema.get("properties", {}))
         unknown = [c for c in cols if c not in known]

@@ -102,3 +102,10 @@ def test_raw_accepts_any_numeric_columns(tmp_path):
     p = write(tmp_path, pd.DataFrame({"t": t}).to_csv(index=False))
     with pytest.raises(DataError, match="data column"):
         read_table(p, "raw")
+
+
+def test_a_csv_separated_by_semicolons_is_named_as_such(tmp_path):
+    """A European spreadsheet export: one header cell 't;…' — the error says what the separator is."""
+    p = write(tmp_path, demo_frame().to_csv(index=False, sep=";"))
+    with pytest.raises(DataError, match="columns must be separated by commas, not ';'"):
+        read_table(p, "demonstration")
