@@ -133,3 +133,10 @@ def test_one_pass_reader_leaves_bad_cells_to_the_cell_reader(cell):
 
     assert _read_finite(f"hole_id,a\n1,{cell}\n", []) is None or cell == "2.5"
     assert _read_finite(f"hole_id,a\n{cell},1\n", ["hole_id"]) is None
+
+
+def test_a_csv_separated_by_semicolons_is_named_as_such(tmp_path):
+    """A European spreadsheet export: one header cell 't;…' — the error says what the separator is."""
+    p = write(tmp_path, demo_frame().to_csv(index=False, sep=";"))
+    with pytest.raises(DataError, match="columns must be separated by commas, not ';'"):
+        read_table(p, "demonstration")
