@@ -94,3 +94,36 @@ def emulator(*args: str, host: str | None = None) -> Iterator[Emulator]:
 def opt(name: str, values: Sequence[float]) -> str:
     """``--name=v1,v2,…`` (one token: argparse would take a leading minus for an option)."""
     return f"--{name}=" + ",".join(f"{v:.12g}" for v in values)
+
+
+#: How long a test waits for the client's view of the controller to show something [s]: generous (a loaded
+#: 2-core machine delays the client's receive thread by tens of cycles), bounded.
+WAIT_S = 20.0
+
+
+def consistent(rcv, *getters, timeout: float = WAIT_S) -> tuple:
+    """(controller timestamp, *values) read from one RTDE package of ``rcv``.
+
+    ur_rtde updates its state one whole package at a time, but two getter calls may straddle an update: a
+    read counts only if the timestamp is the same before and after it.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ts = rcv.getTimestamp()
+        values = [g() for g in getters]
+        if rcv.getTimestamp() == ts:
+            return (ts, *values)
+    raise AssertionError(f"no consistent RTDE sample within {timeout} s")
+
+
+def until(probe, what: str, timeout: float = WAIT_S, period: float = 0.002):
+    """Poll ``probe()`` until it returns something other than None (returned); AssertionError after
+    ``timeout`` naming ``what``. For conditions the client sees only once its stream has caught up."""
+    end = time.monotonic() + timeout
+    while True:
+        out = probe()
+        if out is not None:
+            return out
+        if time.monotonic() > end:
+            raise AssertionError(f"{what}: not seen within {timeout} s")
+        time.sleep(period)

@@ -89,6 +89,11 @@ def one_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
+def _quietly(call: Callable[[], Any]) -> None:
+    with contextlib.suppress(Exception):
+        call()
+
+
 def _bounded(call: Callable[[], Any], timeout: float) -> tuple[bool, Any]:
     """(finished, result) of ``call`` run on a daemon thread for at most ``timeout`` seconds."""
     out: list[Any] = []
@@ -324,9 +329,14 @@ class RTDEDriver:
             self._disconnect()
 
     def _disconnect(self) -> None:
-        for iface in (self._ctl, self._rcv):
-            if iface is not None:
-                _bounded(iface.disconnect, STOP_TIMEOUT_S)
+        """Both interfaces at once: ur_rtde's disconnect waits half a second inside each (bounded)."""
+        calls = [iface.disconnect for iface in (self._ctl, self._rcv) if iface is not None]
+        threads = [threading.Thread(target=_quietly, args=(c,), daemon=True) for c in calls]
+        for th in threads:
+            th.start()
+        end = time.monotonic() + STOP_TIMEOUT_S
+        for th in threads:
+            th.join(max(0.0, end - time.monotonic()))
 
     # --- beyond the Driver interface -------------------------------------------------------------------
     def end_servo(self) -> None:

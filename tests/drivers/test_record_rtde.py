@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import _thread
+import signal
 import threading
 
 import numpy as np
@@ -65,7 +66,16 @@ def test_enter_ends_each_demo_and_a_new_session_appends(tmp_path):
     assert more == [tmp_path / "demo_003"]
 
 
-def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path):
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler for the test: a process started in the background by a non-interactive
+    shell (nohup, a CI runner's job) inherits SIGINT ignored, and then interrupt_main does nothing."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path, sigint_raises):
     def ctrl_c_later(prompt: str) -> str:
         if prompt.startswith("Recording"):
             threading.Timer(0.3, _thread.interrupt_main).start()
@@ -74,7 +84,7 @@ def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path):
 
     with emulator() as emu:
         bags = record_rtde(emu.host, tmp_path, demos=3, input_fn=ctrl_c_later)
-        assert any("program stopped: stopScript" in line for line in emu.lines)
+        emu.wait_for("program stopped: stopScript")  # the event line may reach us after record returns
     assert bags == [tmp_path / "demo_001"]  # the session ended with the interrupted demonstration
     assert len(_read(bags[0])[JOINT_TOPIC]) >= 20  # readable: the writer finalised it
 

@@ -1,8 +1,8 @@
 """RTDE driver, execute and record over the real ur_rtde 1.6.5 against the UR controller emulator.
 
 Each test starts its own emulator on its own loopback address (tests/emulator.py). The trajectories are a
-short straight insertion (tool down, 30 mm above the rim to 20 mm below it), so each run takes a few seconds
-of real time: the emulator's clock is the wall clock, as a controller's is.
+short straight insertion (tool down, 10 mm above the rim to 20 mm below it, the tare clear of the block), so
+each run takes a few seconds of real time: the emulator's clock is the wall clock, as a controller's is.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dmpctl.control.strategies.positional import Positional
 from dmpctl.drivers.rtde import RobotConnectionError, RTDEDriver
 from dmpctl.drivers.wrench import CB3_WARNING
 from dmpctl.errors import DmpctlError
-from dmpctl.robot.ik import ik_path
+from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import TOOL_DOWN
 from dmpctl.sim.scene import Q_REF
@@ -38,13 +38,19 @@ def robot() -> RobotModel:
     return RobotModel.load()
 
 
-def insertion(robot: RobotModel, rim: np.ndarray, z_from=0.03, z_to=-0.02, T=2.0) -> tuple[np.ndarray, ...]:
+#: The insertion's duration [s]: 30 mm in 1.2 s, 33 mm/s where the peg meets the rim (smoothstep in time).
+T_INSERT = 1.2
+
+
+def insertion(
+    robot: RobotModel, rim: np.ndarray, z_from=0.01, z_to=-0.02, T=T_INSERT
+) -> tuple[np.ndarray, ...]:
     """(t, Q, Qd) at 100 Hz: the peg tip straight down over ``rim``, smoothstep in time."""
     t = np.arange(int(round(T / 0.01)) + 1) * 0.01
     s = t / T
     s = 3 * s**2 - 2 * s**3
     P = rim + np.outer(z_from + (z_to - z_from) * s, [0.0, 0.0, 1.0])
-    Q = ik_path(robot, P, TOOL_DOWN, Q_REF)
+    Q = ik_path(robot, P, TOOL_DOWN, ik(robot, P[0], TOOL_DOWN, Q_REF))  # on Q_REF's branch
     return t, Q, np.gradient(Q, t, axis=0)
 
 
@@ -122,7 +128,7 @@ def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy
     assert doc["strategy"] == strategy and doc["settings"]["driver"] == "rtde"
     assert doc["success"] and doc["final_depth_m"] == pytest.approx(0.02, abs=5e-4)
     log = np.loadtxt(out / strategy / "hole_1.csv", delimiter=",", skiprows=1)
-    assert log.shape[0] > 200  # tare + 2 s + settle at 100 Hz
+    assert log.shape[0] > 10 + 100 * T_INSERT + 140  # tare + the insertion + the 1.5 s settle at 100 Hz
 
 
 def test_execute_refuses_a_start_off_the_trajectory_without_approach(gen_dir, tmp_path, robot):
@@ -165,11 +171,12 @@ def test_search_finds_a_hole_beyond_the_chamfer_over_rtde(tmp_path, robot):
     """3 mm off the plan (beyond clearance + chamfer, 1.9 mm): the peg lands on the flat top, where no force
     points to the hole. Position control presses until the force guard stops it; the search strategy
     detects the contact, spirals over the surface, drops into the hole and inserts, and then leaves it
-    straight up. A 4 s descent: contact detection stops the trajectory's time index, and at the 2 s plan's
-    speed that step would exceed the joint acceleration limit the loop enforces."""
+    straight up. A slower descent (17 mm/s where the search's slow-down begins, 4 mm above the rim, against
+    the other tests' 30 mm/s): contact detection stops the trajectory's time index, and at their speed that
+    step would exceed the joint acceleration limit the loop enforces."""
     from dmpctl.drivers.rtde import RobotFault
 
-    t, Q, Qd = insertion(robot, RIM, T=4.0)
+    t, Q, Qd = insertion(robot, RIM, T=2.2)
     gen = (
         write_generate_dir(tmp_path / "gen", {1: (t, Q, Qd)}) if (tmp_path / "gen").mkdir() is None else None
     )

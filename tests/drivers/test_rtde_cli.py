@@ -20,7 +20,7 @@ import pytest
 from emulator import emulator, opt
 from gendirs import write_generate_dir
 
-from dmpctl.robot.ik import ik_path
+from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import TOOL_DOWN
 from dmpctl.sim.scene import Q_REF
@@ -52,13 +52,13 @@ def one_error_line(err: str, *needles: str) -> str:
 
 @pytest.fixture(scope="module")
 def gen(tmp_path_factory) -> Path:
-    """Two holes, each a 1.5 s straight insertion (30 mm above the rim to 20 mm below)."""
+    """Two holes, each a 0.9 s straight insertion (10 mm above the rim to 20 mm below)."""
     robot = RobotModel.load()
-    t = np.arange(151) * 0.01
+    t = np.arange(91) * 0.01
     s = t / t[-1]
     s = 3 * s**2 - 2 * s**3
-    P = RIM + np.outer(0.03 - 0.05 * s, [0.0, 0.0, 1.0])
-    Q = ik_path(robot, P, TOOL_DOWN, Q_REF)
+    P = RIM + np.outer(0.01 - 0.03 * s, [0.0, 0.0, 1.0])
+    Q = ik_path(robot, P, TOOL_DOWN, ik(robot, P[0], TOOL_DOWN, Q_REF))  # on Q_REF's branch
     path = write_generate_dir(tmp_path_factory.mktemp("gen"), {1: (t, Q, np.gradient(Q, t, axis=0))} | {
         2: (t, Q, np.gradient(Q, t, axis=0))})  # fmt: skip
     m = json.loads((path / "manifest.json").read_text())
@@ -119,7 +119,7 @@ def test_execute_cli_runs_a_strategy_and_logs_it(gen, tmp_path, strategy):
     assert doc["criteria"]["min_depth_m"] == pytest.approx(0.011) and doc["criteria"]["max_lateral_m"] is None
     assert doc["success"] and doc["final_depth_m"] == pytest.approx(0.02, abs=5e-4)
     log = np.loadtxt(runs / strategy / "hole_1.csv", delimiter=",", skiprows=1)
-    assert log.shape[0] > 100 + 150  # tare + the 1.5 s trajectory + settle at 100 Hz
+    assert log.shape[0] > 10 + 90 + 140  # tare + the 0.9 s trajectory + the 1.5 s settle at 100 Hz
 
 
 def test_the_insertion_depth_default_and_a_task_too_shallow_to_judge(gen):
@@ -179,7 +179,7 @@ def test_stalled_stream_stops_and_exits_1(gen, tmp_path):
         code, _, err = run(
             "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1", "--out", runs
         )
-        assert any("event stall" in line for line in emu.lines)
+        emu.wait_for("event stall")
     assert code == 1
     one_error_line(err, "hole 1", "stalled")
     assert not (runs / "positional" / "hole_1.json").exists()  # unfinished: no log, --resume will redo it
@@ -191,7 +191,7 @@ def test_protective_stop_raised_by_the_controller(gen, tmp_path):
         code, _, err = run(
             "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1,2", "--out", runs
         )
-        assert any("protective stop: fault injection" in line for line in emu.lines)
+        emu.wait_for("protective stop: fault injection")
     assert code == 1
     one_error_line(err, "hole 1", "protective stop")
     doc = json.loads((runs / "positional" / "hole_1.json").read_text())  # the stop is this hole's result
