@@ -56,9 +56,17 @@ LOOP_DT = 0.01
 STALL_TIMEOUT_S = 0.5
 #: The longest a stop command may take before dmpctl gives up waiting for the controller's answer [s].
 STOP_TIMEOUT_S = 1.0
+#: Joints this close to a target [rad] count as there: a first servo step of this size is 0.1 rad/s and
+#: 10 rad/s² at 100 Hz, inside every UR5 limit. Closer to a trajectory's start, the start is taken as it is.
+ARRIVAL_TOL_RAD = 1e-3
+#: How long the receive stream may take to show a finished moveJ's target [s].
+ARRIVAL_TIMEOUT_S = 2.0
 #: Leading-axis speed [rad/s] and acceleration [rad/s^2] of moveJ moves (to the start, back out).
 MOVE_SPEED = 0.25
 MOVE_ACCELERATION = 0.5
+
+#: ``runtime_state`` of a running program (UR's RTDE guide).
+RUNTIME_PLAYING = 2
 
 INSTALL_HINT = "ur_rtde is not installed: pip install 'dmpctl[ur]'"
 #: What dmpctl reads from the receive interface (the smaller the recipe, the less the controller sends).
@@ -233,8 +241,24 @@ class RTDEDriver:
             raise self._fault(
                 f"the RTDE stream from {self.host} stalled: no new data for {now - self._last_fresh:.2f} s"
             )
-        if not self.protective_stop and not self._ctl.isProgramRunning():
+        if not self.protective_stop and not self._ctl.isProgramRunning() and not self._stopped_by_safety():
             raise self._fault(f"the control script stopped running on the UR controller at {self.host}")
+
+    def _stopped_by_safety(self) -> bool:
+        """Whether a protective stop stopped the script, read from the receive stream once it shows the stop.
+
+        The two interfaces have a connection each: the control interface may see its script stopped some
+        packages before the receive interface sees the protective stop that stopped it (a busy host
+        serves their threads at different times). The cause is read from one package: the first in which
+        the receive stream, too, shows the program not playing (a protective stop and the program's stop
+        come together), waited for at most the stall timeout.
+        """
+        end = time.monotonic() + self.stall_timeout_s
+        while not self.protective_stop:
+            if self._rcv.getRuntimeState() != RUNTIME_PLAYING or time.monotonic() > end:
+                return self.protective_stop
+            time.sleep(self.period)
+        return True
 
     @property
     def protective_stop(self) -> bool:
@@ -295,7 +319,7 @@ class RTDEDriver:
                     f"lost the connection to the UR controller at {self.host}: {one_line(exc)}"
                 ) from None
             if not ok:
-                if self.protective_stop:  # the executor sees it at its next read and logs it
+                if self.protective_stop or self._stopped_by_safety():  # the executor's next read logs it
                     self._tick_start = None
                     return
                 raise self._fault(f"the UR controller at {self.host} refused servoJ")
@@ -367,7 +391,11 @@ class RTDEDriver:
                         f"{name} did not finish within {timeout:.0f} s on the UR at {self.host}"
                     )
         if not box or not box[0]:
-            why = "protective stop" if self.protective_stop else "control script stopped?"
+            why = (
+                "protective stop"
+                if self.protective_stop or self._stopped_by_safety()
+                else "control script stopped?"
+            )
             raise self._fault(f"the UR controller at {self.host} refused {name} ({why})")
         return box[0]
 
@@ -381,6 +409,22 @@ class RTDEDriver:
         gap = float(np.abs(np.asarray(target) - self._rcv.getActualQ()).max())
         timeout = 2.0 * (gap / speed + speed / acceleration) + 5.0  # the trapezoid's time, with margin
         self._blocking("moveJ", lambda: self._ctl.moveJ(target, float(speed), float(acceleration)), timeout)
+        self._await_arrival(np.asarray(target))
+
+    def _await_arrival(self, q: np.ndarray) -> None:
+        """moveJ returned, so the controller is there; wait (bounded) until the receive stream shows it too.
+
+        The receive interface has a connection and a thread of its own, which a busy host may serve some
+        packages later than the control interface's: read at once, the joints could still be those of the
+        move's end, and a loop starting from them would command a step it never meant (refused by its
+        acceleration check, at best). Within :data:`ARRIVAL_TOL_RAD` the first servo step is taken as it is.
+        """
+        end = time.monotonic() + ARRIVAL_TIMEOUT_S
+        while np.abs(np.asarray(self._rcv.getActualQ()) - q).max() > ARRIVAL_TOL_RAD:
+            if time.monotonic() > end:
+                return  # the caller's start check decides, with the joints as they are read
+            self.check()
+            time.sleep(self.period)
 
     def teach_mode(self) -> None:
         """Free drive on (``teachMode()``)."""

@@ -61,7 +61,7 @@ from dmpctl.control.strategies.hybrid import HybridSettings
 from dmpctl.control.strategies.positional import Positional
 from dmpctl.control.strategies.search import SearchSettings
 from dmpctl.drivers.base import DriverState
-from dmpctl.drivers.rtde import RobotFault, RTDEDriver, one_line
+from dmpctl.drivers.rtde import ARRIVAL_TOL_RAD, RobotFault, RTDEDriver, one_line
 from dmpctl.errors import DataError, DmpctlError
 from dmpctl.io import generated
 from dmpctl.io.files import sha256_file
@@ -83,7 +83,7 @@ from dmpctl.stages.execute import (
 )
 
 #: Closer than this to the start [rad], the first servo step is taken as it is; farther, a slow moveJ closes it.
-START_SNAP_RAD = 1e-3
+START_SNAP_RAD = ARRIVAL_TOL_RAD
 
 Progress = Any
 

@@ -17,7 +17,9 @@ time, one cycle per 8 ms (CB3, the default) or 2 ms (``--eseries``).
 
 Faults for the tests, counted from the first servoJ: ``--stall-after S`` (the controller's network side
 freezes: no more packages, no input read; the sockets stay open), ``--protective-stop-after S`` (the
-controller raises a protective stop). ``--local-control``: the dashboard reports that the robot is not in
+controller raises a protective stop), ``--receive-lag S`` (the packages of every RTDE client that reads
+no output registers — ur_rtde's receive interface — arrive S s late: a busy host that serves that
+interface's thread late, so it sees what the control interface already saw). ``--local-control``: the dashboard reports that the robot is not in
 remote control (asked by ur_rtde on PolyScope ≥ 5.6, so use it with ``--eseries``).
 
 Bounded: it binds loopback addresses only, exits after ``--idle-timeout`` seconds without a client, when
@@ -34,6 +36,7 @@ import socket
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -58,6 +61,7 @@ class _RtdeClient:
     inputs: dict[int, tuple[list[str], list[str]]] = field(default_factory=dict)
     started: bool = False
     closed: bool = False
+    delayed: deque[tuple[float, bytes]] = field(default_factory=deque)  # (send time, package) under a lag
     send_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def send(self, data: bytes) -> None:
@@ -76,6 +80,7 @@ class Emulator:
         remote_control: bool = True,
         stall_after: float | None = None,
         protective_stop_after: float | None = None,
+        receive_lag: float = 0.0,
         say: Callable[[str], None] = print,
     ) -> None:
         if not ipaddress.ip_address(host).is_loopback:
@@ -84,6 +89,7 @@ class Emulator:
         self.ctl = controller
         self.remote_control = remote_control
         self.stall_after = stall_after
+        self.receive_lag = float(receive_lag)
         self.protective_stop_after = protective_stop_after
         self.say = say
         self.lock = threading.RLock()
@@ -158,17 +164,28 @@ class Emulator:
                 self._faults()
                 self._flush_messages()
                 packages = [] if self.stalled else self._packages(cycle)
+            now = time.monotonic()
             for client, data in packages:
-                try:
-                    client.send(data)
-                except OSError:
-                    client.closed = True
+                if self.receive_lag > 0 and not any(n.startswith("output_") for n in client.outputs):
+                    client.delayed.append((now + self.receive_lag, data))
+                else:
+                    self._send(client, data)
+            for client in list(self.clients):
+                while client.delayed and client.delayed[0][0] <= now:
+                    self._send(client, client.delayed.popleft()[1])
             cycle += 1
             delay = next_t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -0.5:  # far behind (machine suspended): do not race to catch up
                 next_t = time.monotonic()
+
+    @staticmethod
+    def _send(client: _RtdeClient, data: bytes) -> None:
+        try:
+            client.send(data)
+        except OSError:
+            client.closed = True
 
     def _faults(self) -> None:
         started = self.ctl.servo_started_at
@@ -374,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--protective-stop-after", type=float, default=None, help="protective stop S s after servoJ"
     )
+    ap.add_argument(
+        "--receive-lag", type=float, default=0.0, help="send the receive interface's packages S s late"
+    )
     ap.add_argument("--dump-script", default=None, help="write the uploaded program to this file")
     ap.add_argument("--idle-timeout", type=float, default=30.0, help="exit after S s without a client")
     ap.add_argument("--max-lifetime", type=float, default=600.0, help="exit after S s in any case")
@@ -393,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
 
     emu = Emulator(
         args.host, ctl, remote_control=not args.local_control, stall_after=args.stall_after,
-        protective_stop_after=args.protective_stop_after, say=say,
+        protective_stop_after=args.protective_stop_after, receive_lag=args.receive_lag, say=say,
     )  # fmt: skip
     emu.dump_script = args.dump_script
     try:

@@ -185,9 +185,13 @@ def test_stalled_stream_stops_and_exits_1(gen, tmp_path):
     assert not (runs / "positional" / "hole_1.json").exists()  # unfinished: no log, --resume will redo it
 
 
-def test_protective_stop_raised_by_the_controller(gen, tmp_path):
+@pytest.mark.parametrize("receive_lag", ["0", "0.1"])
+def test_protective_stop_raised_by_the_controller(gen, tmp_path, receive_lag):
+    """Also when the receive interface sees the stop 0.1 s after the control interface sees its script
+    stopped (a busy host): the cause is the protective stop, not "the control script stopped"."""
     runs = tmp_path / "runs"
-    with emulator(opt("q0", start_q(gen)), opt("hole", RIM), "--protective-stop-after", "0.5") as emu:
+    with emulator(opt("q0", start_q(gen)), opt("hole", RIM), "--protective-stop-after", "0.5",
+                  "--receive-lag", receive_lag) as emu:  # fmt: skip
         code, _, err = run(
             "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1,2", "--out", runs
         )
