@@ -11,12 +11,15 @@ the 14 bytes before it, low byte first. A series of 0xFF bytes (about 0.5 s) sto
 
 Reading. :meth:`FT300.latest` is called once per control tick: it takes every byte that has arrived (a
 non-blocking read), decodes the complete frames and returns the newest one, so the caller always sees the
-sensor's latest sample without a reader thread. Frames whose CRC fails are dropped and counted; after
+sensor's latest sample without a reader thread; :meth:`FT300.age` is how long ago that frame was read
+(the host's monotonic clock, or the ``clock`` given). Frames whose CRC fails are dropped and counted; after
 garbage (a frame cut by a reconnect, line noise) the decoder resynchronises on the next header whose frame
-checks. A sensor that goes away is reported at the first read after it: a USB adapter unplugged makes the
-read fail at once; a stream that merely stops (the RS-485 cable pulled) is stale once no valid frame has
-come for ``stale_s`` (25 ms: two and a half periods, so one late frame is not an unplug). Either raises
-:class:`~dmpctl.drivers.rtde.RobotFault`, which stops the robot.
+checks. A USB adapter unplugged makes the read fail at once: :class:`~dmpctl.drivers.rtde.RobotFault`,
+which stops the robot within the tick. A stream that merely stops (the RS-485 cable pulled) leaves the
+last reading ageing: the executor's sensor watch stops the robot when it is older than its
+``max_wrench_age_s`` (:data:`dmpctl.control.loop.DEFAULT_MAX_WRENCH_AGE_S`, five periods of a 100 Hz
+sensor: one place for that limit, whatever the sensor); :data:`STALE_S` is this driver's own backstop
+for a reading that nobody checks (a second).
 
 The register write is six bytes and a CRC; it is written here rather than with a Modbus library because
 the sensor's answer is followed immediately by the stream on the same line, which a request/response
@@ -44,8 +47,9 @@ HEADER = b"\x20\x4e"
 FRAME_SIZE = 16
 #: int16 counts → N (forces) and N·m (moments).
 SCALE = np.array([1 / 100, 1 / 100, 1 / 100, 1 / 1000, 1 / 1000, 1 / 1000])
-#: No valid frame for this long: the stream stopped [s].
-STALE_S = 0.025
+#: No valid frame for this long and :meth:`FT300.latest` raises [s]: a backstop (the executor acts on the
+#: reading's age long before; module docstring).
+STALE_S = 1.0
 _VALUES = struct.Struct("<6h")
 
 
@@ -122,6 +126,7 @@ class FT300:
         stale_s: float = STALE_S,
         start_timeout_s: float = 1.0,
         serial_factory: Callable[..., Any] | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if serial_factory is None:
             try:
@@ -131,6 +136,7 @@ class FT300:
             serial_factory = serial.Serial
         self.device = device
         self.stale_s = float(stale_s)
+        self.clock = clock
         self.decoder = FrameDecoder()
         try:
             self.port = serial_factory(
@@ -162,17 +168,21 @@ class FT300:
             ) from None
         frames = self.decoder.feed(data) if data else []
         if frames:
-            self._last, self._last_t = frames[-1], time.monotonic()
+            self._last, self._last_t = frames[-1], self.clock()
 
     def latest(self) -> np.ndarray:
         """The newest reading (fx fy fz [N], mx my mz [N·m]); RobotFault if the sensor went away."""
         self._poll()
-        age = time.monotonic() - self._last_t
+        age = self.age()
         if age > self.stale_s:
             raise RobotFault(
                 f"the FT300 on {self.device} sent no valid frame for {age * 1000:.0f} ms (unplugged?)"
             )
         return self._last.copy()
+
+    def age(self) -> float:
+        """How long ago the newest valid frame was read [s] (as of the last :meth:`latest`)."""
+        return self.clock() - self._last_t
 
     def close(self) -> None:
         """Stop the stream (0xFF bytes, as the manual says) and close the port."""

@@ -164,7 +164,8 @@ def ask_dashboard(dash_mod: Any, host: str) -> ControllerInfo:
 class RTDEDriver:
     """A UR arm streamed with interpolated servoJ at its controller rate under a 100 Hz executor.
 
-    ``wrench``: a wrench source (``read(q) -> base-frame wrench``, ``close()``), default the RTDE TCP force.
+    ``wrench``: a wrench source (``read(q) -> base-frame wrench``, ``age()`` of that reading [s], ``close()``),
+    default the RTDE TCP force.
     ``lookahead`` [s] and ``gain`` of servoJ; ``speed``/``acceleration`` are passed to servoJ as ur_rtde
     requires, though URScript's servoj ignores them. ``modules``: ``(rtde_control, rtde_receive,
     dashboard_client)`` (default ur_rtde's; ``dashboard_client`` may be None to skip the dashboard checks,
@@ -271,12 +272,14 @@ class RTDEDriver:
     def read(self) -> DriverState:
         """The executor's read (:class:`~dmpctl.drivers.base.DriverState`): joints, wrench, stop flags.
 
-        The wrench is stamped with the controller time of the joints: the wrench sources detect their own
-        dropouts (the FT300 raises RobotFault once its stream stops, the RTDE stream is checked by ``check``).
+        The wrench is stamped with the controller time of the joints less the wrench source's age: the
+        executor's sensor watch then sees an FT300 whose stream stopped age (the RTDE wrench comes with the
+        joints, whose stream ``check`` watches).
         """
         q = self.joint_positions()
         t = self.timestamp()
-        return DriverState(t, q, self.wrench_base(), t, self.protective_stop)
+        w = self.wrench_base()
+        return DriverState(t, q, w, t - float(self.wrench.age()), self.protective_stop)
 
     def joint_positions(self) -> np.ndarray:
         """``getActualQ()`` [rad], chain order (after the health check)."""

@@ -5,8 +5,11 @@
   also sees friction and the arm's own dynamics — not a force/torque sensor.
 * :class:`FT300Wrench`: the Robotiq FT300 on the flange, read over its own USB/RS-485 link
   (:class:`dmpctl.drivers.ft300.FT300`), rotated from the sensor frame into the base frame with the
-  current joints (the FT300 mount of :mod:`dmpctl.robot.sensor`). A sensor whose stream stops (unplugged)
-  raises :class:`~dmpctl.drivers.rtde.RobotFault` at the next read after one 100 Hz period without a frame.
+  current joints (the FT300 mount of :mod:`dmpctl.robot.sensor`). A sensor that vanishes (USB unplugged)
+  raises :class:`~dmpctl.drivers.rtde.RobotFault` at the next read; one whose stream stops reports a
+  reading that ages (:meth:`age`), and the executor's sensor watch stops the robot.
+
+``age()``: how old the last reading is [s] (the driver stamps the wrench with it: ``DriverState.wrench_t``).
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ class RtdeWrench:
     def read(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(self.rcv.getActualTCPForce(), dtype=float)
 
+    def age(self) -> float:
+        return 0.0  # a field of the RTDE package the joints come from (the stream's freshness: RTDEDriver)
+
     def close(self) -> None:
         pass
 
@@ -49,9 +55,12 @@ class FT300Wrench:
     def read(self, q: np.ndarray) -> np.ndarray:
         from dmpctl.robot.sensor import tool0_pose, wrench_sensor_to_base
 
-        w = self.sensor.latest()  # raises RobotFault once the stream stopped
+        w = self.sensor.latest()  # raises RobotFault if the device vanished
         _, R = tool0_pose(self.robot, q)
         return wrench_sensor_to_base(R[0], w)
+
+    def age(self) -> float:
+        return self.sensor.age()
 
     def close(self) -> None:
         self.sensor.close()

@@ -4,8 +4,9 @@
 request that starts the data stream (slave 9, function 16, 0x0200 into register 410, CRC checked), answers
 it, then sends a 16-byte frame every 10 ms of ``wrench(t)``. Faults on demand: ``corrupt(n)`` sends the next
 n frames with a wrong CRC, ``garbage(data)`` writes raw bytes into the stream, ``pause()`` stops sending
-(a cable pulled, the port still there), ``unplug()`` closes the master (the device vanishes: reads on the
-slave fail). The slave's path (``/dev/pts/N``) is what the driver opens.
+(a cable pulled, the port still there; it returns once no further frame will be sent), ``unplug()``
+closes the master (the device vanishes: reads on the slave fail). ``sent`` counts the frames sent. The
+slave's path (``/dev/pts/N``) is what the driver opens.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class FakeFT300:
         self._corrupt = 0
         self._garbage = b""
         self._paused = False
+        self._quiet = threading.Event()  # set by the sender once it has seen the pause
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="fake-ft300")
         self._thread.start()
@@ -48,6 +50,8 @@ class FakeFT300:
         t0 = time.monotonic()
         next_t = t0
         while not self._stop.is_set():
+            if self._paused:
+                self._quiet.set()
             with contextlib.suppress(OSError):
                 import select
 
@@ -90,7 +94,9 @@ class FakeFT300:
         self._garbage += data
 
     def pause(self) -> None:
+        """Stop sending; returns once the sender has seen it (no frame is sent after this returns)."""
         self._paused = True
+        self._quiet.wait(5.0)
 
     def unplug(self) -> None:
         self._stop.set()

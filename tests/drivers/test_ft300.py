@@ -47,39 +47,75 @@ def test_corrupt_frames_are_rejected_and_garbage_is_skipped():
     np.testing.assert_allclose(out[0], W, atol=0.006)
 
 
+class Clock:
+    """A clock that moves only when the test says: the driver's idea of "how long ago" without the host's
+    scheduling in it."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _until(probe, what: str, timeout: float = 20.0):
+    end = time.monotonic() + timeout
+    while not (out := probe()):
+        assert time.monotonic() < end, f"{what}: not within {timeout} s"
+        time.sleep(0.002)
+    return out
+
+
 def test_stream_through_a_pty_with_corruption_and_resync():
     with FakeFT300(lambda t: W) as fake:
-        sensor = FT300(fake.path)
+        sensor = FT300(fake.path, clock=Clock())
         try:
             assert len(fake.requests) == 1  # the start-stream request arrived, CRC intact
             np.testing.assert_allclose(sensor.latest(), W, atol=0.006)
+            frames = sensor.decoder.frames
             fake.corrupt(3)
             fake.garbage(b"\x00\x20\x4e\x99" * 5)
-            time.sleep(0.1)
+            # the three corrupt frames rejected, and valid frames decoded after them (resynchronised)
+            _until(
+                lambda: sensor.latest() is not None and sensor.decoder.rejected >= 3, "three rejected frames"
+            )
+            _until(
+                lambda: sensor.latest() is not None and sensor.decoder.frames >= frames + 3,
+                "frames after them",
+            )
             np.testing.assert_allclose(sensor.latest(), W, atol=0.006)
             assert sensor.decoder.rejected >= 3
-            assert sensor.decoder.frames >= 5
         finally:
             sensor.close()
 
 
 def test_unplugged_sensor_is_detected_at_the_next_read():
     with FakeFT300(lambda t: W) as fake:
-        sensor = FT300(fake.path)
+        sensor = FT300(fake.path, clock=Clock())
         sensor.latest()
         fake.unplug()
-        with pytest.raises(RobotFault, match="FT300"):
-            sensor.latest()  # the first read after the unplug: within one 100 Hz period of the loop
+        with pytest.raises(RobotFault, match="FT300 .* stopped answering"):
+            sensor.latest()  # the first read after the unplug: within the tick of the loop that reads it
         sensor.close()
 
 
-def test_stream_that_stops_is_stale_after_25_ms():
+def test_a_stream_that_stops_ages_and_the_backstop_raises():
+    """A paused stream (the cable pulled, the port still there): the reading stays the last frame's and its
+    age grows with the clock (the executor stops the robot on that age); past STALE_S latest() raises."""
+    from dmpctl.drivers.ft300 import STALE_S
+
+    clock = Clock()
     with FakeFT300(lambda t: W) as fake:
-        sensor = FT300(fake.path)
+        sensor = FT300(fake.path, clock=clock)
         try:
-            sensor.latest()
-            fake.pause()
-            time.sleep(0.06)
+            fake.pause()  # returns once no further frame will be sent
+            time.sleep(0.05)  # frames already written reach the pty
+            sensor.latest()  # takes them, at clock time 100
+            assert sensor.age() == 0.0
+            clock.now += 0.05
+            np.testing.assert_allclose(sensor.latest(), W, atol=0.006)  # nothing new: the last frame
+            assert sensor.age() == pytest.approx(0.05)
+            clock.now += STALE_S
             with pytest.raises(RobotFault, match="no valid frame"):
                 sensor.latest()
         finally:

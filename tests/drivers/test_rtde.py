@@ -116,9 +116,11 @@ def test_not_in_remote_control_is_refused_before_anything_moves():
 
 @pytest.mark.parametrize("strategy", ["positional"])  # hybrid: test_rtde_cli.py, through the CLI
 def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy):
+    """With the receive interface's stream 0.1 s behind the control interface's (a busy host): after the
+    approach's moveJ the loop starts from the joints at the start, not from the move's end."""
     q_away = insertion(robot, RIM)[1][0] + np.array([0.05, -0.05, 0.05, 0.05, 0.0, 0.1])
     out = tmp_path / "runs"
-    with emulator(opt("q0", q_away), opt("hole", RIM)) as emu:
+    with emulator(opt("q0", q_away), opt("hole", RIM), "--receive-lag", "0.1") as emu:
         rows = execute_rtde(
             gen_dir, emu.host, out, strategy=strategy, approach=True, holes=[1], task_depth_m=DEPTH
         )

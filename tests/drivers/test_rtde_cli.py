@@ -211,12 +211,22 @@ def test_robot_not_in_remote_control(gen, tmp_path):
     one_error_line(err, "not in remote control")
 
 
-def test_ft300_unplugged_mid_run_stops_the_robot(gen, tmp_path):
+@pytest.mark.parametrize("fault", ["unplug", "pause"])
+def test_ft300_unplugged_or_silent_mid_run_stops_the_robot(gen, tmp_path, fault):
+    """The USB adapter unplugged: the read fails, the robot stops in that tick, no log (a driver fault). The
+    stream stopping with the port still there (the RS-485 cable pulled): the reading ages, and the loop's
+    sensor watch stops the robot once it is older than five periods; the episode's log says so."""
+    from dmpctl.control.loop import DEFAULT_MAX_WRENCH_AGE_S, STOP_DROPOUT
     from dmpctl.testing.ft300_pty import FakeFT300
 
     pytest.importorskip("serial")
+    rng = np.random.default_rng(3)
+    noise = np.array([0.1, 0.1, 0.1, 0.005, 0.005, 0.005])  # a live sensor's noise (N, N·m)
     runs = tmp_path / "runs"
-    with FakeFT300() as ft, emulator(opt("q0", start_q(gen)), opt("hole", RIM)) as emu:
+    with (
+        FakeFT300(lambda t: rng.normal(0.0, 1.0, 6) * noise) as ft,
+        emulator(opt("q0", start_q(gen)), opt("hole", RIM)) as emu,
+    ):
         box = {}
 
         def target() -> None:
@@ -227,13 +237,19 @@ def test_ft300_unplugged_mid_run_stops_the_robot(gen, tmp_path):
         th.start()
         emu.wait_for("servoj streaming", 30)
         time.sleep(0.3)
-        ft.unplug()
-        th.join(30)
+        ft.unplug() if fault == "unplug" else ft.pause()
+        th.join(60)
         emu.wait_for("program stopped: stopScript", 10)  # servoStop, then stopScript reached the controller
     code, _, err = box["result"]
     assert code == 1
-    one_error_line(err, "hole 1 (hybrid)", "FT300")
-    assert not (runs / "hybrid" / "hole_1.json").exists()
+    if fault == "unplug":
+        one_error_line(err, "hole 1 (hybrid)", "FT300", "stopped answering")
+        assert not (runs / "hybrid" / "hole_1.json").exists()
+    else:
+        one_error_line(err, "hole 1 (hybrid)", "the force sensor stopped sending")
+        doc = json.loads((runs / "hybrid" / "hole_1.json").read_text())
+        assert doc["stop"] == STOP_DROPOUT and not doc["success"]
+        assert f"allowed {1000 * DEFAULT_MAX_WRENCH_AGE_S:.0f} ms" in doc["detail"]
 
 
 def test_dry_run_connects_nothing_and_writes_nothing(gen, tmp_path):
