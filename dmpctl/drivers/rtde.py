@@ -5,7 +5,9 @@ cycles (8 ms on a CB3, 2 ms on an e-series). :meth:`RTDEDriver.servo` therefore 
 tick, one servoJ per controller cycle, interpolated linearly from the previous command to the new one (a
 straight line between two checked waypoints never leaves them: its speed is the checked step's speed), and
 returns at the end of the tick: one tick of latency, the price of never extrapolating. servoJ's own
-lookahead smooths the corners.
+lookahead smooths the corners. A tick that starts late (a busy host) starts its schedule anew rather than
+sending its targets in a burst, and a read waits up to two controller periods for a package the last read
+has not seen: the loop never ticks twice on one measurement, and the robot's time stretches instead.
 
 Every read and every servo call first checks that the robot is still there, and raises
 :class:`RobotFault` (after stopping what it can) when it is not:
@@ -222,6 +224,7 @@ class RTDEDriver:
         self.wrench = wrench
         self._last_ts = float(self._rcv.getTimestamp())
         self._last_fresh = time.monotonic()
+        self._read_ts: float | None = None  # the controller time of the package the last read saw
         self._q_cmd: np.ndarray | None = None
         self._tick_start: float | None = None
         self._next_cycle = 0.0
@@ -276,10 +279,24 @@ class RTDEDriver:
         executor's sensor watch then sees an FT300 whose stream stopped age (the RTDE wrench comes with the
         joints, whose stream ``check`` watches).
         """
-        q = self.joint_positions()
+        self.check()
+        self._await_package()
         t = self.timestamp()
+        q = np.asarray(self._rcv.getActualQ(), dtype=float)
         w = self.wrench_base()
         return DriverState(t, q, w, t - float(self.wrench.age()), self.protective_stop)
+
+    def _await_package(self) -> None:
+        """Wait, at most two controller periods, for a package newer than the one the last read saw.
+
+        The controller sends one every 8 ms (2 ms) and the loop reads every 10 ms, so there always is one,
+        unless the host serves ur_rtde's receive thread late: then the loop would act twice on the same
+        measurement (the force loops integrate a stale error twice). A stalled stream is ``check``'s.
+        """
+        end = time.monotonic() + 2 * self.period
+        while self._rcv.getTimestamp() == self._read_ts and time.monotonic() < end:
+            time.sleep(self.period / 8)
+        self._read_ts = self._rcv.getTimestamp()
 
     def joint_positions(self) -> np.ndarray:
         """``getActualQ()`` [rad], chain order (after the health check)."""
@@ -304,7 +321,7 @@ class RTDEDriver:
             raise self._fault(f"servo target must be 6 finite joint values, got {q!r}")
         self.check()
         now = time.monotonic()
-        if self._tick_start is None or now - self._tick_start > 5 * self.dt:  # first tick, or far behind
+        if self._tick_start is None or now - self._tick_start > self.period:  # first tick, or late
             self._tick_start, self._next_cycle = now, now
         if self._q_cmd is None:
             self._q_cmd = np.asarray(self._rcv.getActualQ(), dtype=float)
