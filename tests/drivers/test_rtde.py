@@ -224,6 +224,11 @@ def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_di
         rows = execute_rtde(
             gen_dir, emu.host, out, strategy="ilc", holes=[1], iterations=3, task_depth_m=DEPTH
         )
+        # the learned trajectory replayed on the same controller, where the last retreat left the robot
+        learned = out / "ilc" / "learned"
+        (replayed,) = execute_rtde(
+            learned, emu.host, tmp_path / "replay", strategy="positional", task_depth_m=DEPTH
+        )
     assert [(r["strategy"], r["success"]) for r in rows] == [("ilc", True)] * 3
     docs = [json.loads((out / "ilc" / f"hole_1_it{k}.json").read_text()) for k in (1, 2, 3)]
     assert [d["iteration"] for d in docs] == [1, 2, 3]
@@ -239,12 +244,9 @@ def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_di
     summary = evaluate([out], tmp_path / "report", plots=False)
     assert [c["iteration"] for c in summary["convergence"]["ilc"]] == [1, 2, 3]
 
-    learned = out / "ilc" / "learned"
     assert [e["hole_id"] for e in read_manifest(learned)["trajectories"]] == [1]
-    with emulator(opt("q0", start), opt("hole", true_rim)) as emu:
-        (row,) = execute_rtde(
-            learned, emu.host, tmp_path / "replay", strategy="positional", task_depth_m=DEPTH
-        )
-    assert row["success"] and row["peak_force_n"] < 5.0, row  # in without pressing on the chamfer
+    assert replayed["success"] and replayed["peak_force_n"] < 5.0, (
+        replayed
+    )  # in without pressing on the chamfer
     tip = _tip_at_end(tmp_path / "replay" / "positional" / "hole_1.csv", robot)
     assert np.hypot(*(tip[:2] - true_rim[:2])) <= 0.0009  # in the true hole, within its clearance

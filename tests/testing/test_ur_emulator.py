@@ -30,8 +30,14 @@ def _connect(host: str):
 
 
 def _close(ctl, rcv) -> None:
-    ctl.disconnect()
-    rcv.disconnect()
+    """Both at once: ur_rtde's disconnect waits half a second inside each."""
+    import threading
+
+    threads = [threading.Thread(target=iface.disconnect) for iface in (ctl, rcv)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(10)
 
 
 def _samples(rcv, n: int, *getters) -> list[tuple]:
