@@ -36,9 +36,13 @@ def test_bag_holds_controller_samples_in_the_drivers_conventions(tmp_path):
         (bag,) = record_rtde(emu.host, tmp_path, input_fn=lambda _p: "", duration_s=0.5)
     msgs = _read(bag)
     joints, wrenches = msgs[JOINT_TOPIC], msgs[WRENCH_TOPIC]
-    assert len(joints) == len(wrenches) >= 40  # 0.5 s at 125 Hz is 63 samples; polling may miss a few
+    # 0.5 s at 125 Hz is 63 packages; record polls the latest from Python, and a busy host makes it miss
+    # some (48 of 64 measured with both cores loaded): what it took are distinct controller cycles spanning
+    # the duration by the controller's clock
+    assert len(joints) == len(wrenches) >= 20
     assert all(list(m.name) == sorted(UR_JOINTS) for m in joints)  # alphabetical, as the UR drivers publish
     stamps = np.array([_stamp(m) for m in joints])
+    assert 0.5 - 1e-6 <= (stamps[-1] - stamps[0]) * 1e-9 < 1.0  # ended by the clock, not much later
     steps = np.diff(stamps) / 8_000_000  # the controller's clock: whole 8 ms cycles
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-3)
     assert steps.min() >= 1 - 1e-3
@@ -55,13 +59,15 @@ def test_enter_ends_each_demo_and_a_new_session_appends(tmp_path):
 
     def enter_after_a_while(prompt: str) -> str:
         if prompt.startswith("Recording"):
-            presses.acquire(timeout=0.3)  # hold the demonstration ~0.3 s, then "press Enter"
+            presses.acquire(timeout=0.4)  # hold the demonstration ~0.4 s, then "press Enter"
         return ""
 
     with emulator() as emu:
         bags = record_rtde(emu.host, tmp_path, demos=2, input_fn=enter_after_a_while)
         assert bags == [tmp_path / "demo_001", tmp_path / "demo_002"]
-        assert all(len(_read(b)[JOINT_TOPIC]) >= 20 for b in bags)
+        assert all(
+            len(_read(b)[JOINT_TOPIC]) >= 10 for b in bags
+        )  # of ~50 (polling on a busy host misses some)
         more = record_rtde(emu.host, tmp_path, input_fn=lambda _p: "", duration_s=0.1)
     assert more == [tmp_path / "demo_003"]
 
@@ -78,7 +84,7 @@ def sigint_raises():
 def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path, sigint_raises):
     def ctrl_c_later(prompt: str) -> str:
         if prompt.startswith("Recording"):
-            threading.Timer(0.3, _thread.interrupt_main).start()
+            threading.Timer(0.4, _thread.interrupt_main).start()
             threading.Event().wait(5)
         return ""
 
@@ -86,7 +92,7 @@ def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path, sigint_raises):
         bags = record_rtde(emu.host, tmp_path, demos=3, input_fn=ctrl_c_later)
         emu.wait_for("program stopped: stopScript")  # the event line may reach us after record returns
     assert bags == [tmp_path / "demo_001"]  # the session ended with the interrupted demonstration
-    assert len(_read(bags[0])[JOINT_TOPIC]) >= 20  # readable: the writer finalised it
+    assert len(_read(bags[0])[JOINT_TOPIC]) >= 10  # readable: the writer finalised it
 
 
 def test_record_rejects_bad_arguments(tmp_path):
