@@ -74,15 +74,20 @@ def gen_dir(tmp_path_factory, robot):
     return path
 
 
-def test_driver_connects_reads_and_streams_at_the_controller_rate(robot):
+@pytest.mark.parametrize("eseries", [False, True], ids=["cb3", "e-series"])
+def test_driver_connects_reads_and_streams_at_the_controller_rate(robot, eseries):
     t, Q, Qd = insertion(robot, RIM)
     warnings: list[str] = []
     with (
-        emulator(opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0") as emu,
+        emulator(
+            opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0", *(["--eseries"] if eseries else [])
+        ) as emu,
         RTDEDriver(emu.host, warn=warnings.append) as drv,
     ):
-        assert drv.period == pytest.approx(0.008) and drv.info.version.startswith("3.")
-        assert warnings == [CB3_WARNING]  # rtde on a CB3 is the joint-current estimate
+        # the PolyScope version names the controller: 5.x a 500 Hz e-series, 3.x a 125 Hz CB3
+        assert drv.period == pytest.approx(0.002 if eseries else 0.008)
+        assert drv.info.version.startswith("5." if eseries else "3.")
+        assert warnings == ([] if eseries else [CB3_WARNING])  # rtde on a CB3 is the joint-current estimate
         np.testing.assert_allclose(drv.joint_positions(), Q[0], atol=1e-12)
 
         def depth(state):  # FK against the rim: the emulator's arm follows the nominal kinematics
@@ -93,7 +98,7 @@ def test_driver_connects_reads_and_streams_at_the_controller_rate(robot):
             drv, Plan(1, JointTrajectory(t, Q, Qd)), Positional(), robot, Safety(freeze_samples=0), depth
         )
         assert log.outcome == "completed", log.reason
-        # one servoJ per 8 ms cycle under the 100 Hz loop: the arm ends at the goal (first-order lag settled)
+        # one servoJ per controller cycle under the 100 Hz loop: the arm ends at the goal (the lag settled)
         np.testing.assert_allclose(drv.joint_positions(), Q[-1], atol=1e-5)
         # the peg went 20 mm into the hole (FK depth against the rim) and never touched: no force
         assert log.depth[-1] == pytest.approx(0.02, abs=1e-4)
