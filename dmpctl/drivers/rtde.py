@@ -5,9 +5,10 @@ cycles (8 ms on a CB3, 2 ms on an e-series). :meth:`RTDEDriver.servo` therefore 
 tick, one servoJ per controller cycle, interpolated linearly from the previous command to the new one (a
 straight line between two checked waypoints never leaves them: its speed is the checked step's speed), and
 returns at the end of the tick: one tick of latency, the price of never extrapolating. servoJ's own
-lookahead smooths the corners. A tick that starts late (a busy host) starts its schedule anew rather than
-sending its targets in a burst, and a read waits up to two controller periods for a package the last read
-has not seen: the loop never ticks twice on one measurement, and the robot's time stretches instead.
+lookahead smooths the corners. A tick that starts more than half a tick late (a busy host) starts its
+schedule anew rather than sending its targets in a burst and leaving the next tick no time, and a read
+waits up to two controller periods for a package the last read has not seen: the loop does not tick twice
+on one measurement, and the robot's time stretches instead.
 
 Every read and every servo call first checks that the robot is still there, and raises
 :class:`RobotFault` (after stopping what it can) when it is not:
@@ -321,7 +322,7 @@ class RTDEDriver:
             raise self._fault(f"servo target must be 6 finite joint values, got {q!r}")
         self.check()
         now = time.monotonic()
-        if self._tick_start is None or now - self._tick_start > self.period:  # first tick, or late
+        if self._tick_start is None or now - self._tick_start > 0.5 * self.dt:  # first tick, or late
             self._tick_start, self._next_cycle = now, now
         if self._q_cmd is None:
             self._q_cmd = np.asarray(self._rcv.getActualQ(), dtype=float)
