@@ -5,7 +5,10 @@ cycles (8 ms on a CB3, 2 ms on an e-series). :meth:`RTDEDriver.servo` therefore 
 tick, one servoJ per controller cycle, interpolated linearly from the previous command to the new one (a
 straight line between two checked waypoints never leaves them: its speed is the checked step's speed), and
 returns at the end of the tick: one tick of latency, the price of never extrapolating. servoJ's own
-lookahead smooths the corners.
+lookahead smooths the corners. A tick that starts more than half a tick late (a busy host) starts its
+schedule anew rather than sending its targets in a burst and leaving the next tick no time, and a read
+waits up to two controller periods for a package the last read has not seen: the loop does not tick twice
+on one measurement, and the robot's time stretches instead.
 
 Every read and every servo call first checks that the robot is still there, and raises
 :class:`RobotFault` (after stopping what it can) when it is not:
@@ -56,9 +59,17 @@ LOOP_DT = 0.01
 STALL_TIMEOUT_S = 0.5
 #: The longest a stop command may take before dmpctl gives up waiting for the controller's answer [s].
 STOP_TIMEOUT_S = 1.0
+#: Joints this close to a target [rad] count as there: a first servo step of this size is 0.1 rad/s and
+#: 10 rad/s² at 100 Hz, inside every UR5 limit. Closer to a trajectory's start, the start is taken as it is.
+ARRIVAL_TOL_RAD = 1e-3
+#: How long the receive stream may take to show a finished moveJ's target [s].
+ARRIVAL_TIMEOUT_S = 2.0
 #: Leading-axis speed [rad/s] and acceleration [rad/s^2] of moveJ moves (to the start, back out).
 MOVE_SPEED = 0.25
 MOVE_ACCELERATION = 0.5
+
+#: ``runtime_state`` of a running program (UR's RTDE guide).
+RUNTIME_PLAYING = 2
 
 INSTALL_HINT = "ur_rtde is not installed: pip install 'dmpctl[ur]'"
 #: What dmpctl reads from the receive interface (the smaller the recipe, the less the controller sends).
@@ -87,6 +98,11 @@ def one_line(exc: BaseException) -> str:
     """The first line of an exception's message (ur_rtde's can span several)."""
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
+
+
+def _quietly(call: Callable[[], Any]) -> None:
+    with contextlib.suppress(Exception):
+        call()
 
 
 def _bounded(call: Callable[[], Any], timeout: float) -> tuple[bool, Any]:
@@ -151,7 +167,8 @@ def ask_dashboard(dash_mod: Any, host: str) -> ControllerInfo:
 class RTDEDriver:
     """A UR arm streamed with interpolated servoJ at its controller rate under a 100 Hz executor.
 
-    ``wrench``: a wrench source (``read(q) -> base-frame wrench``, ``close()``), default the RTDE TCP force.
+    ``wrench``: a wrench source (``read(q) -> base-frame wrench``, ``age()`` of that reading [s], ``close()``),
+    default the RTDE TCP force.
     ``lookahead`` [s] and ``gain`` of servoJ; ``speed``/``acceleration`` are passed to servoJ as ur_rtde
     requires, though URScript's servoj ignores them. ``modules``: ``(rtde_control, rtde_receive,
     dashboard_client)`` (default ur_rtde's; ``dashboard_client`` may be None to skip the dashboard checks,
@@ -208,6 +225,7 @@ class RTDEDriver:
         self.wrench = wrench
         self._last_ts = float(self._rcv.getTimestamp())
         self._last_fresh = time.monotonic()
+        self._read_ts: float | None = None  # the controller time of the package the last read saw
         self._q_cmd: np.ndarray | None = None
         self._tick_start: float | None = None
         self._next_cycle = 0.0
@@ -228,8 +246,24 @@ class RTDEDriver:
             raise self._fault(
                 f"the RTDE stream from {self.host} stalled: no new data for {now - self._last_fresh:.2f} s"
             )
-        if not self.protective_stop and not self._ctl.isProgramRunning():
+        if not self.protective_stop and not self._ctl.isProgramRunning() and not self._stopped_by_safety():
             raise self._fault(f"the control script stopped running on the UR controller at {self.host}")
+
+    def _stopped_by_safety(self) -> bool:
+        """Whether a protective stop stopped the script, read from the receive stream once it shows the stop.
+
+        The two interfaces have a connection each: the control interface may see its script stopped some
+        packages before the receive interface sees the protective stop that stopped it (a busy host
+        serves their threads at different times). The cause is read from one package: the first in which
+        the receive stream, too, shows the program not playing (a protective stop and the program's stop
+        come together), waited for at most the stall timeout.
+        """
+        end = time.monotonic() + self.stall_timeout_s
+        while not self.protective_stop:
+            if self._rcv.getRuntimeState() != RUNTIME_PLAYING or time.monotonic() > end:
+                return self.protective_stop
+            time.sleep(self.period)
+        return True
 
     @property
     def protective_stop(self) -> bool:
@@ -242,12 +276,28 @@ class RTDEDriver:
     def read(self) -> DriverState:
         """The executor's read (:class:`~dmpctl.drivers.base.DriverState`): joints, wrench, stop flags.
 
-        The wrench is stamped with the controller time of the joints: the wrench sources detect their own
-        dropouts (the FT300 raises RobotFault once its stream stops, the RTDE stream is checked by ``check``).
+        The wrench is stamped with the controller time of the joints less the wrench source's age: the
+        executor's sensor watch then sees an FT300 whose stream stopped age (the RTDE wrench comes with the
+        joints, whose stream ``check`` watches).
         """
-        q = self.joint_positions()
+        self.check()
+        self._await_package()
         t = self.timestamp()
-        return DriverState(t, q, self.wrench_base(), t, self.protective_stop)
+        q = np.asarray(self._rcv.getActualQ(), dtype=float)
+        w = self.wrench_base()
+        return DriverState(t, q, w, t - float(self.wrench.age()), self.protective_stop)
+
+    def _await_package(self) -> None:
+        """Wait, at most two controller periods, for a package newer than the one the last read saw.
+
+        The controller sends one every 8 ms (2 ms) and the loop reads every 10 ms, so there always is one,
+        unless the host serves ur_rtde's receive thread late: then the loop would act twice on the same
+        measurement (the force loops integrate a stale error twice). A stalled stream is ``check``'s.
+        """
+        end = time.monotonic() + 2 * self.period
+        while self._rcv.getTimestamp() == self._read_ts and time.monotonic() < end:
+            time.sleep(self.period / 8)
+        self._read_ts = self._rcv.getTimestamp()
 
     def joint_positions(self) -> np.ndarray:
         """``getActualQ()`` [rad], chain order (after the health check)."""
@@ -272,7 +322,7 @@ class RTDEDriver:
             raise self._fault(f"servo target must be 6 finite joint values, got {q!r}")
         self.check()
         now = time.monotonic()
-        if self._tick_start is None or now - self._tick_start > 5 * self.dt:  # first tick, or far behind
+        if self._tick_start is None or now - self._tick_start > 0.5 * self.dt:  # first tick, or late
             self._tick_start, self._next_cycle = now, now
         if self._q_cmd is None:
             self._q_cmd = np.asarray(self._rcv.getActualQ(), dtype=float)
@@ -290,7 +340,7 @@ class RTDEDriver:
                     f"lost the connection to the UR controller at {self.host}: {one_line(exc)}"
                 ) from None
             if not ok:
-                if self.protective_stop:  # the executor sees it at its next read and logs it
+                if self.protective_stop or self._stopped_by_safety():  # the executor's next read logs it
                     self._tick_start = None
                     return
                 raise self._fault(f"the UR controller at {self.host} refused servoJ")
@@ -324,9 +374,14 @@ class RTDEDriver:
             self._disconnect()
 
     def _disconnect(self) -> None:
-        for iface in (self._ctl, self._rcv):
-            if iface is not None:
-                _bounded(iface.disconnect, STOP_TIMEOUT_S)
+        """Both interfaces at once: ur_rtde's disconnect waits half a second inside each (bounded)."""
+        calls = [iface.disconnect for iface in (self._ctl, self._rcv) if iface is not None]
+        threads = [threading.Thread(target=_quietly, args=(c,), daemon=True) for c in calls]
+        for th in threads:
+            th.start()
+        end = time.monotonic() + STOP_TIMEOUT_S
+        for th in threads:
+            th.join(max(0.0, end - time.monotonic()))
 
     # --- beyond the Driver interface -------------------------------------------------------------------
     def end_servo(self) -> None:
@@ -357,7 +412,11 @@ class RTDEDriver:
                         f"{name} did not finish within {timeout:.0f} s on the UR at {self.host}"
                     )
         if not box or not box[0]:
-            why = "protective stop" if self.protective_stop else "control script stopped?"
+            why = (
+                "protective stop"
+                if self.protective_stop or self._stopped_by_safety()
+                else "control script stopped?"
+            )
             raise self._fault(f"the UR controller at {self.host} refused {name} ({why})")
         return box[0]
 
@@ -371,6 +430,22 @@ class RTDEDriver:
         gap = float(np.abs(np.asarray(target) - self._rcv.getActualQ()).max())
         timeout = 2.0 * (gap / speed + speed / acceleration) + 5.0  # the trapezoid's time, with margin
         self._blocking("moveJ", lambda: self._ctl.moveJ(target, float(speed), float(acceleration)), timeout)
+        self._await_arrival(np.asarray(target))
+
+    def _await_arrival(self, q: np.ndarray) -> None:
+        """moveJ returned, so the controller is there; wait (bounded) until the receive stream shows it too.
+
+        The receive interface has a connection and a thread of its own, which a busy host may serve some
+        packages later than the control interface's: read at once, the joints could still be those of the
+        move's end, and a loop starting from them would command a step it never meant (refused by its
+        acceleration check, at best). Within :data:`ARRIVAL_TOL_RAD` the first servo step is taken as it is.
+        """
+        end = time.monotonic() + ARRIVAL_TIMEOUT_S
+        while np.abs(np.asarray(self._rcv.getActualQ()) - q).max() > ARRIVAL_TOL_RAD:
+            if time.monotonic() > end:
+                return  # the caller's start check decides, with the joints as they are read
+            self.check()
+            time.sleep(self.period)
 
     def teach_mode(self) -> None:
         """Free drive on (``teachMode()``)."""
