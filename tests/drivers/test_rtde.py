@@ -1,8 +1,8 @@
 """RTDE driver, execute and record over the real ur_rtde 1.6.5 against the UR controller emulator.
 
 Each test starts its own emulator on its own loopback address (tests/emulator.py). The trajectories are a
-short straight insertion (tool down, 30 mm above the rim to 20 mm below it), so each run takes a few seconds
-of real time: the emulator's clock is the wall clock, as a controller's is.
+short straight insertion (tool down, 10 mm above the rim to 20 mm below it, the tare clear of the block), so
+each run takes a few seconds of real time: the emulator's clock is the wall clock, as a controller's is.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dmpctl.control.strategies.positional import Positional
 from dmpctl.drivers.rtde import RobotConnectionError, RTDEDriver
 from dmpctl.drivers.wrench import CB3_WARNING
 from dmpctl.errors import DmpctlError
-from dmpctl.robot.ik import ik_path
+from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import TOOL_DOWN
 from dmpctl.sim.scene import Q_REF
@@ -38,13 +38,19 @@ def robot() -> RobotModel:
     return RobotModel.load()
 
 
-def insertion(robot: RobotModel, rim: np.ndarray, z_from=0.03, z_to=-0.02, T=2.0) -> tuple[np.ndarray, ...]:
+#: The insertion's duration [s]: 30 mm in 1.2 s, 33 mm/s where the peg meets the rim (smoothstep in time).
+T_INSERT = 1.2
+
+
+def insertion(
+    robot: RobotModel, rim: np.ndarray, z_from=0.01, z_to=-0.02, T=T_INSERT
+) -> tuple[np.ndarray, ...]:
     """(t, Q, Qd) at 100 Hz: the peg tip straight down over ``rim``, smoothstep in time."""
     t = np.arange(int(round(T / 0.01)) + 1) * 0.01
     s = t / T
     s = 3 * s**2 - 2 * s**3
     P = rim + np.outer(z_from + (z_to - z_from) * s, [0.0, 0.0, 1.0])
-    Q = ik_path(robot, P, TOOL_DOWN, Q_REF)
+    Q = ik_path(robot, P, TOOL_DOWN, ik(robot, P[0], TOOL_DOWN, Q_REF))  # on Q_REF's branch
     return t, Q, np.gradient(Q, t, axis=0)
 
 
@@ -68,15 +74,20 @@ def gen_dir(tmp_path_factory, robot):
     return path
 
 
-def test_driver_connects_reads_and_streams_at_the_controller_rate(robot):
+@pytest.mark.parametrize("eseries", [False, True], ids=["cb3", "e-series"])
+def test_driver_connects_reads_and_streams_at_the_controller_rate(robot, eseries):
     t, Q, Qd = insertion(robot, RIM)
     warnings: list[str] = []
     with (
-        emulator(opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0") as emu,
+        emulator(
+            opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0", *(["--eseries"] if eseries else [])
+        ) as emu,
         RTDEDriver(emu.host, warn=warnings.append) as drv,
     ):
-        assert drv.period == pytest.approx(0.008) and drv.info.version.startswith("3.")
-        assert warnings == [CB3_WARNING]  # rtde on a CB3 is the joint-current estimate
+        # the PolyScope version names the controller: 5.x a 500 Hz e-series, 3.x a 125 Hz CB3
+        assert drv.period == pytest.approx(0.002 if eseries else 0.008)
+        assert drv.info.version.startswith("5." if eseries else "3.")
+        assert warnings == ([] if eseries else [CB3_WARNING])  # rtde on a CB3 is the joint-current estimate
         np.testing.assert_allclose(drv.joint_positions(), Q[0], atol=1e-12)
 
         def depth(state):  # FK against the rim: the emulator's arm follows the nominal kinematics
@@ -87,7 +98,7 @@ def test_driver_connects_reads_and_streams_at_the_controller_rate(robot):
             drv, Plan(1, JointTrajectory(t, Q, Qd)), Positional(), robot, Safety(freeze_samples=0), depth
         )
         assert log.outcome == "completed", log.reason
-        # one servoJ per 8 ms cycle under the 100 Hz loop: the arm ends at the goal (first-order lag settled)
+        # one servoJ per controller cycle under the 100 Hz loop: the arm ends at the goal (the lag settled)
         np.testing.assert_allclose(drv.joint_positions(), Q[-1], atol=1e-5)
         # the peg went 20 mm into the hole (FK depth against the rim) and never touched: no force
         assert log.depth[-1] == pytest.approx(0.02, abs=1e-4)
@@ -110,9 +121,11 @@ def test_not_in_remote_control_is_refused_before_anything_moves():
 
 @pytest.mark.parametrize("strategy", ["positional"])  # hybrid: test_rtde_cli.py, through the CLI
 def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy):
+    """With the receive interface's stream 0.1 s behind the control interface's (a busy host): after the
+    approach's moveJ the loop starts from the joints at the start, not from the move's end."""
     q_away = insertion(robot, RIM)[1][0] + np.array([0.05, -0.05, 0.05, 0.05, 0.0, 0.1])
     out = tmp_path / "runs"
-    with emulator(opt("q0", q_away), opt("hole", RIM)) as emu:
+    with emulator(opt("q0", q_away), opt("hole", RIM), "--receive-lag", "0.1") as emu:
         rows = execute_rtde(
             gen_dir, emu.host, out, strategy=strategy, approach=True, holes=[1], task_depth_m=DEPTH
         )
@@ -122,7 +135,7 @@ def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy
     assert doc["strategy"] == strategy and doc["settings"]["driver"] == "rtde"
     assert doc["success"] and doc["final_depth_m"] == pytest.approx(0.02, abs=5e-4)
     log = np.loadtxt(out / strategy / "hole_1.csv", delimiter=",", skiprows=1)
-    assert log.shape[0] > 200  # tare + 2 s + settle at 100 Hz
+    assert log.shape[0] > 10 + 100 * T_INSERT + 140  # tare + the insertion + the 1.5 s settle at 100 Hz
 
 
 def test_execute_refuses_a_start_off_the_trajectory_without_approach(gen_dir, tmp_path, robot):
@@ -165,11 +178,12 @@ def test_search_finds_a_hole_beyond_the_chamfer_over_rtde(tmp_path, robot):
     """3 mm off the plan (beyond clearance + chamfer, 1.9 mm): the peg lands on the flat top, where no force
     points to the hole. Position control presses until the force guard stops it; the search strategy
     detects the contact, spirals over the surface, drops into the hole and inserts, and then leaves it
-    straight up. A 4 s descent: contact detection stops the trajectory's time index, and at the 2 s plan's
-    speed that step would exceed the joint acceleration limit the loop enforces."""
+    straight up. A slower descent (17 mm/s where the search's slow-down begins, 4 mm above the rim, against
+    the other tests' 30 mm/s): contact detection stops the trajectory's time index, and at their speed that
+    step would exceed the joint acceleration limit the loop enforces."""
     from dmpctl.drivers.rtde import RobotFault
 
-    t, Q, Qd = insertion(robot, RIM, T=4.0)
+    t, Q, Qd = insertion(robot, RIM, T=2.2)
     gen = (
         write_generate_dir(tmp_path / "gen", {1: (t, Q, Qd)}) if (tmp_path / "gen").mkdir() is None else None
     )
@@ -215,6 +229,11 @@ def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_di
         rows = execute_rtde(
             gen_dir, emu.host, out, strategy="ilc", holes=[1], iterations=3, task_depth_m=DEPTH
         )
+        # the learned trajectory replayed on the same controller, where the last retreat left the robot
+        learned = out / "ilc" / "learned"
+        (replayed,) = execute_rtde(
+            learned, emu.host, tmp_path / "replay", strategy="positional", task_depth_m=DEPTH
+        )
     assert [(r["strategy"], r["success"]) for r in rows] == [("ilc", True)] * 3
     docs = [json.loads((out / "ilc" / f"hole_1_it{k}.json").read_text()) for k in (1, 2, 3)]
     assert [d["iteration"] for d in docs] == [1, 2, 3]
@@ -230,12 +249,9 @@ def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_di
     summary = evaluate([out], tmp_path / "report", plots=False)
     assert [c["iteration"] for c in summary["convergence"]["ilc"]] == [1, 2, 3]
 
-    learned = out / "ilc" / "learned"
     assert [e["hole_id"] for e in read_manifest(learned)["trajectories"]] == [1]
-    with emulator(opt("q0", start), opt("hole", true_rim)) as emu:
-        (row,) = execute_rtde(
-            learned, emu.host, tmp_path / "replay", strategy="positional", task_depth_m=DEPTH
-        )
-    assert row["success"] and row["peak_force_n"] < 5.0, row  # in without pressing on the chamfer
+    assert replayed["success"] and replayed["peak_force_n"] < 5.0, (
+        replayed
+    )  # in without pressing on the chamfer
     tip = _tip_at_end(tmp_path / "replay" / "positional" / "hole_1.csv", robot)
     assert np.hypot(*(tip[:2] - true_rim[:2])) <= 0.0009  # in the true hole, within its clearance

@@ -20,7 +20,7 @@ import pytest
 from emulator import emulator, opt
 from gendirs import write_generate_dir
 
-from dmpctl.robot.ik import ik_path
+from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import TOOL_DOWN
 from dmpctl.sim.scene import Q_REF
@@ -52,13 +52,13 @@ def one_error_line(err: str, *needles: str) -> str:
 
 @pytest.fixture(scope="module")
 def gen(tmp_path_factory) -> Path:
-    """Two holes, each a 1.5 s straight insertion (30 mm above the rim to 20 mm below)."""
+    """Two holes, each a 0.9 s straight insertion (10 mm above the rim to 20 mm below)."""
     robot = RobotModel.load()
-    t = np.arange(151) * 0.01
+    t = np.arange(91) * 0.01
     s = t / t[-1]
     s = 3 * s**2 - 2 * s**3
-    P = RIM + np.outer(0.03 - 0.05 * s, [0.0, 0.0, 1.0])
-    Q = ik_path(robot, P, TOOL_DOWN, Q_REF)
+    P = RIM + np.outer(0.01 - 0.03 * s, [0.0, 0.0, 1.0])
+    Q = ik_path(robot, P, TOOL_DOWN, ik(robot, P[0], TOOL_DOWN, Q_REF))  # on Q_REF's branch
     path = write_generate_dir(tmp_path_factory.mktemp("gen"), {1: (t, Q, np.gradient(Q, t, axis=0))} | {
         2: (t, Q, np.gradient(Q, t, axis=0))})  # fmt: skip
     m = json.loads((path / "manifest.json").read_text())
@@ -119,7 +119,7 @@ def test_execute_cli_runs_a_strategy_and_logs_it(gen, tmp_path, strategy):
     assert doc["criteria"]["min_depth_m"] == pytest.approx(0.011) and doc["criteria"]["max_lateral_m"] is None
     assert doc["success"] and doc["final_depth_m"] == pytest.approx(0.02, abs=5e-4)
     log = np.loadtxt(runs / strategy / "hole_1.csv", delimiter=",", skiprows=1)
-    assert log.shape[0] > 100 + 150  # tare + the 1.5 s trajectory + settle at 100 Hz
+    assert log.shape[0] > 10 + 90 + 140  # tare + the 0.9 s trajectory + the 1.5 s settle at 100 Hz
 
 
 def test_the_insertion_depth_default_and_a_task_too_shallow_to_judge(gen):
@@ -179,19 +179,23 @@ def test_stalled_stream_stops_and_exits_1(gen, tmp_path):
         code, _, err = run(
             "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1", "--out", runs
         )
-        assert any("event stall" in line for line in emu.lines)
+        emu.wait_for("event stall")
     assert code == 1
     one_error_line(err, "hole 1", "stalled")
     assert not (runs / "positional" / "hole_1.json").exists()  # unfinished: no log, --resume will redo it
 
 
-def test_protective_stop_raised_by_the_controller(gen, tmp_path):
+@pytest.mark.parametrize("receive_lag", ["0", "0.1"])
+def test_protective_stop_raised_by_the_controller(gen, tmp_path, receive_lag):
+    """Also when the receive interface sees the stop 0.1 s after the control interface sees its script
+    stopped (a busy host): the cause is the protective stop, not "the control script stopped"."""
     runs = tmp_path / "runs"
-    with emulator(opt("q0", start_q(gen)), opt("hole", RIM), "--protective-stop-after", "0.5") as emu:
+    with emulator(opt("q0", start_q(gen)), opt("hole", RIM), "--protective-stop-after", "0.5",
+                  "--receive-lag", receive_lag) as emu:  # fmt: skip
         code, _, err = run(
             "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1,2", "--out", runs
         )
-        assert any("protective stop: fault injection" in line for line in emu.lines)
+        emu.wait_for("protective stop: fault injection")
     assert code == 1
     one_error_line(err, "hole 1", "protective stop")
     doc = json.loads((runs / "positional" / "hole_1.json").read_text())  # the stop is this hole's result
@@ -207,12 +211,22 @@ def test_robot_not_in_remote_control(gen, tmp_path):
     one_error_line(err, "not in remote control")
 
 
-def test_ft300_unplugged_mid_run_stops_the_robot(gen, tmp_path):
+@pytest.mark.parametrize("fault", ["unplug", "pause"])
+def test_ft300_unplugged_or_silent_mid_run_stops_the_robot(gen, tmp_path, fault):
+    """The USB adapter unplugged: the read fails, the robot stops in that tick, no log (a driver fault). The
+    stream stopping with the port still there (the RS-485 cable pulled): the reading ages, and the loop's
+    sensor watch stops the robot once it is older than five periods; the episode's log says so."""
+    from dmpctl.control.loop import DEFAULT_MAX_WRENCH_AGE_S, STOP_DROPOUT
     from dmpctl.testing.ft300_pty import FakeFT300
 
     pytest.importorskip("serial")
+    rng = np.random.default_rng(3)
+    noise = np.array([0.1, 0.1, 0.1, 0.005, 0.005, 0.005])  # a live sensor's noise (N, N·m)
     runs = tmp_path / "runs"
-    with FakeFT300() as ft, emulator(opt("q0", start_q(gen)), opt("hole", RIM)) as emu:
+    with (
+        FakeFT300(lambda t: rng.normal(0.0, 1.0, 6) * noise) as ft,
+        emulator(opt("q0", start_q(gen)), opt("hole", RIM)) as emu,
+    ):
         box = {}
 
         def target() -> None:
@@ -223,13 +237,19 @@ def test_ft300_unplugged_mid_run_stops_the_robot(gen, tmp_path):
         th.start()
         emu.wait_for("servoj streaming", 30)
         time.sleep(0.3)
-        ft.unplug()
-        th.join(30)
+        ft.unplug() if fault == "unplug" else ft.pause()
+        th.join(60)
         emu.wait_for("program stopped: stopScript", 10)  # servoStop, then stopScript reached the controller
     code, _, err = box["result"]
     assert code == 1
-    one_error_line(err, "hole 1 (hybrid)", "FT300")
-    assert not (runs / "hybrid" / "hole_1.json").exists()
+    if fault == "unplug":
+        one_error_line(err, "hole 1 (hybrid)", "FT300", "stopped answering")
+        assert not (runs / "hybrid" / "hole_1.json").exists()
+    else:
+        one_error_line(err, "hole 1 (hybrid)", "the force sensor stopped sending")
+        doc = json.loads((runs / "hybrid" / "hole_1.json").read_text())
+        assert doc["stop"] == STOP_DROPOUT and not doc["success"]
+        assert f"allowed {1000 * DEFAULT_MAX_WRENCH_AGE_S:.0f} ms" in doc["detail"]
 
 
 def test_dry_run_connects_nothing_and_writes_nothing(gen, tmp_path):
