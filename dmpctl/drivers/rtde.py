@@ -62,8 +62,10 @@ STOP_TIMEOUT_S = 1.0
 #: Joints this close to a target [rad] count as there: a first servo step of this size is 0.1 rad/s and
 #: 10 rad/s² at 100 Hz, inside every UR5 limit. Closer to a trajectory's start, the start is taken as it is.
 ARRIVAL_TOL_RAD = 1e-3
-#: How long the receive stream may take to show a finished moveJ's target [s].
+#: How long the receive stream may take to show a finished moveJ's target, or a tare [s].
 ARRIVAL_TIMEOUT_S = 2.0
+#: A force offset [N] that zeroFtSensor removes visibly: several times the noise of a CB3's estimate at rest.
+TARE_VISIBLE_N = 2.0
 #: Leading-axis speed [rad/s] and acceleration [rad/s^2] of moveJ moves (to the start, back out).
 MOVE_SPEED = 0.25
 MOVE_ACCELERATION = 0.5
@@ -457,8 +459,24 @@ class RTDEDriver:
             _bounded(self._ctl.endTeachMode, STOP_TIMEOUT_S)
 
     def zero_ft(self) -> bool:
-        """Tare the controller's force/torque reading (``zeroFtSensor()``) with the tool at rest and free."""
-        return bool(self._blocking("zeroFtSensor", self._ctl.zeroFtSensor, 5.0))
+        """Tare the controller's force/torque reading (``zeroFtSensor()``) with the tool at rest and free.
+
+        As after moveJ, the receive stream may show the tare some packages after the controller confirmed
+        it: until then its readings still carry the offset just removed, and a loop taring on them would
+        subtract an offset that is no longer there. So this waits (bounded) until the receive stream's force
+        is within half the removed offset of zero, when that offset is large enough to tell
+        (:data:`TARE_VISIBLE_N`; a smaller one is within the noise either way).
+        """
+        before = float(np.linalg.norm(np.asarray(self._rcv.getActualTCPForce(), dtype=float)[:3]))
+        ok = bool(self._blocking("zeroFtSensor", self._ctl.zeroFtSensor, 5.0))
+        if ok and before > TARE_VISIBLE_N:
+            end = time.monotonic() + ARRIVAL_TIMEOUT_S
+            while np.linalg.norm(np.asarray(self._rcv.getActualTCPForce())[:3]) > 0.5 * before:
+                if time.monotonic() > end:
+                    break
+                self.check()
+                time.sleep(self.period)
+        return ok
 
     def __enter__(self) -> RTDEDriver:
         return self

@@ -41,6 +41,8 @@ class FakeFT300:
         self._paused = False
         self._quiet = threading.Event()  # set by the sender once it has seen the pause
         self._stop = threading.Event()
+        self._io = threading.Lock()  # the master is closed (unplug) only between two iterations of the sender
+        self._closed = False
         self._thread = threading.Thread(target=self._run, daemon=True, name="fake-ft300")
         self._thread.start()
 
@@ -50,38 +52,46 @@ class FakeFT300:
         t0 = time.monotonic()
         next_t = t0
         while not self._stop.is_set():
-            if self._paused:
-                self._quiet.set()
-            with contextlib.suppress(OSError):
-                import select
-
-                if select.select([self.master], [], [], 0)[0]:
-                    buf += os.read(self.master, 1024)
-            if not streaming and len(buf) >= 11:
-                i = buf.find(bytes([SLAVE_ID, 16]))
-                req = buf[i : i + 11] if i >= 0 else b""
-                if len(req) == 11 and struct.unpack("<H", req[9:])[0] == crc16_modbus(req[:9]):
-                    slave, fc, reg, n, nbytes, value = struct.unpack(">BBHHBH", req[:9])
-                    if (reg, n, nbytes, value) == (STREAM_REGISTER, 1, 2, STREAM_START):
-                        self.requests.append(req)
-                        reply = req[:6]
-                        self._write(reply + struct.pack("<H", crc16_modbus(reply)))
-                        streaming = True
-                buf = b""
-            now = time.monotonic()
-            if streaming and now >= next_t:
-                next_t += self.period
-                if self._garbage:
-                    self._write(self._garbage)
-                    self._garbage = b""
-                if not self._paused:
-                    frame = bytearray(encode_frame(self.wrench(now - t0)))
-                    if self._corrupt:
-                        frame[-1] ^= 0x5A
-                        self._corrupt -= 1
-                    self._write(bytes(frame))
-                    self.sent += 1
+            with self._io:
+                if self._closed:
+                    return
+                buf, streaming, next_t = self._iteration(buf, streaming, t0, next_t)
             time.sleep(0.0005)
+
+    def _iteration(self, buf: bytes, streaming: bool, t0: float, next_t: float) -> tuple[bytes, bool, float]:
+        """Read what the driver wrote, answer the start request, send a frame when one is due."""
+        if self._paused:
+            self._quiet.set()
+        with contextlib.suppress(OSError):
+            import select
+
+            if select.select([self.master], [], [], 0)[0]:
+                buf += os.read(self.master, 1024)
+        if not streaming and len(buf) >= 11:
+            i = buf.find(bytes([SLAVE_ID, 16]))
+            req = buf[i : i + 11] if i >= 0 else b""
+            if len(req) == 11 and struct.unpack("<H", req[9:])[0] == crc16_modbus(req[:9]):
+                slave, fc, reg, n, nbytes, value = struct.unpack(">BBHHBH", req[:9])
+                if (reg, n, nbytes, value) == (STREAM_REGISTER, 1, 2, STREAM_START):
+                    self.requests.append(req)
+                    reply = req[:6]
+                    self._write(reply + struct.pack("<H", crc16_modbus(reply)))
+                    streaming = True
+            buf = b""
+        now = time.monotonic()
+        if streaming and now >= next_t:
+            next_t += self.period
+            if self._garbage:
+                self._write(self._garbage)
+                self._garbage = b""
+            if not self._paused:
+                frame = bytearray(encode_frame(self.wrench(now - t0)))
+                if self._corrupt:
+                    frame[-1] ^= 0x5A
+                    self._corrupt -= 1
+                self._write(bytes(frame))
+                self.sent += 1
+        return buf, streaming, next_t
 
     def _write(self, data: bytes) -> None:
         with contextlib.suppress(OSError):
@@ -99,10 +109,14 @@ class FakeFT300:
         self._quiet.wait(5.0)
 
     def unplug(self) -> None:
+        """The device vanishes at once: the next read of the slave fails (the sender stops with it)."""
+        with self._io:
+            if not self._closed:
+                self._closed = True
+                with contextlib.suppress(OSError):
+                    os.close(self.master)
         self._stop.set()
-        self._thread.join(1.0)
-        with contextlib.suppress(OSError):
-            os.close(self.master)
+        self._thread.join(5.0)
 
     def close(self) -> None:
         if not self._stop.is_set():

@@ -76,12 +76,13 @@ def gen_dir(tmp_path_factory, robot):
 
 @pytest.mark.parametrize("eseries", [False, True], ids=["cb3", "e-series"])
 def test_driver_connects_reads_and_streams_at_the_controller_rate(robot, eseries):
+    """The CB3 with its receive stream 0.1 s behind (a busy host): the loop's tare, right after the driver's
+    zeroFtSensor at connect, must not take the offset the controller has just removed for the sensor's."""
     t, Q, Qd = insertion(robot, RIM)
     warnings: list[str] = []
+    faults = ["--eseries"] if eseries else ["--receive-lag", "0.1"]
     with (
-        emulator(
-            opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0", *(["--eseries"] if eseries else [])
-        ) as emu,
+        emulator(opt("q0", Q[0]), opt("hole", RIM), "--force-noise", "0", *faults) as emu,
         RTDEDriver(emu.host, warn=warnings.append) as drv,
     ):
         # the PolyScope version names the controller: 5.x a 500 Hz e-series, 3.x a 125 Hz CB3
