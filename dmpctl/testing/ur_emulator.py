@@ -68,6 +68,20 @@ class _RtdeClient:
         with self.send_lock:
             self.sock.sendall(data)
 
+    def send_package(self, data: bytes) -> None:
+        """An output package: only while started, never between a start/pause and its reply."""
+        with self.send_lock:
+            if self.started:
+                self.sock.sendall(data)
+
+    def reply_start_pause(self, reply: bytes, started: bool) -> None:
+        """The reply to start (packages follow it) or pause (none follow it), in stream order."""
+        with self.send_lock:
+            if not started:
+                self.started = False
+            self.sock.sendall(reply)
+            self.started = started
+
 
 class Emulator:
     """The servers and the clock around one :class:`Controller`."""
@@ -183,7 +197,7 @@ class Emulator:
     @staticmethod
     def _send(client: _RtdeClient, data: bytes) -> None:
         try:
-            client.send(data)
+            client.send_package(data)
         except OSError:
             client.closed = True
 
@@ -226,7 +240,11 @@ class Emulator:
                 with self.lock:
                     self.last_activity = time.monotonic()
                     reply = self._rtde_message(client, kind, payload)
-                if reply:
+                if kind == wire.START:  # packages begin after the reply (the client waits for it first)
+                    client.reply_start_pause(reply, bool(client.outputs) or bool(client.inputs))
+                elif kind == wire.PAUSE:  # and none may follow the pause's reply
+                    client.reply_start_pause(reply, False)
+                elif reply:
                     client.send(reply)
         finally:
             client.closed = True
@@ -258,11 +276,9 @@ class Emulator:
                 recipe = len(client.inputs) + 1
                 client.inputs[recipe] = (names, types)
             return wire.message(kind, bytes([recipe]) + ",".join(types).encode())
-        if kind == wire.START:
-            client.started = bool(client.outputs) or bool(client.inputs)
-            return wire.message(kind, bytes([1 if client.started else 0]))
+        if kind == wire.START:  # started once the reply is on its way (_rtde)
+            return wire.message(kind, bytes([1 if client.outputs or client.inputs else 0]))
         if kind == wire.PAUSE:
-            client.started = False
             return wire.message(kind, bytes([1]))
         if kind == wire.DATA_PACKAGE:
             recipe = payload[0]
