@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
 from dmpctl.cli import cli
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C as in a terminal, whoever started the suite: a job started in the background by a
+    non-interactive shell (nohup, ``make test &``, some CI runners) inherits SIGINT *ignored*, and so would
+    every dmpctl the tests start, which the Ctrl-C tests then could not interrupt. A handler (unlike an ignored
+    signal) is reset to the default on exec, so the commands the tests start get Python's own again."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMOS = sorted((ROOT / "fixtures" / "demos").glob("demo_*.csv"))
