@@ -9,7 +9,9 @@ search times, and every search failure with its reason.
 
 Then ILC and the correction field on robot 0 (``make demo``'s robot): ILC (5 iterations) and, separately,
 the search at the 8 holes of the 150 mm circle; the learned trajectories replayed with position control;
-``generate --corrections`` from each and position control on the 40 corrected holes.
+``generate --corrections`` from each and position control on the 40 corrected holes. Last, the round peg at
+holes turned about the vertical (``generate --yaw-spread 15 --seed 0`` from robot 0's model) against the
+untilted grid, per strategy and radius (the README's "the round peg loses nothing" sentence).
 
 Run alone: ``.venv/bin/python bench/run.py bench_strategies`` (≈ 25 min on 2 cores; ``DMPCTL_BENCH_ROBOTS=3``
 for fewer robots). Outputs stay in ``build/bench_strategies/``.
@@ -121,7 +123,48 @@ def run() -> list[dict]:
     rows_out.append({"name": "search failures", "value": float(len(failed)), "unit": "episodes",
                      "note": "; ".join(failed) or "none"})  # fmt: skip
     rows_out += learning(OUT / "robot_0")
+    rows_out += turned_round(OUT / "robot_0")
     return rows_out
+
+
+def per_radius(rows: list[dict], strategy: str) -> list[int]:
+    """Successes of ``strategy`` at each radius, in increasing radius."""
+    radii = sorted({r["radius_mm"] for r in rows})
+    return [
+        sum(r["success"] for r in rows if r["strategy"] == strategy and r["radius_mm"] == rad)
+        for rad in radii
+    ]
+
+
+def turned_round(d: Path) -> list[dict]:
+    """The round peg at the grid's holes turned by up to ±15° (the tool turned with each hole) against the
+    untilted grid of the same robot and model: a round peg must not care."""
+    holes, runs, rep = d / "holes_yaw15", d / "runs_yaw15", d / "report_yaw15"
+    if not (rep / "results.csv").is_file():
+        for p in (holes, runs, rep):
+            shutil.rmtree(p, ignore_errors=True)
+        sh(
+            "generate",
+            str(d / "model.json"),
+            "--out",
+            str(holes),
+            "--yaw-spread",
+            "15",
+            "--seed",
+            "0",
+            "--no-plots",
+        )
+        sh("execute", str(holes), "--strategy", ",".join(STRATEGIES), "--out", str(runs))
+        sh("evaluate", str(runs), "--out", str(rep), "--no-plots")
+    flat, turned = results(d / "report" / "results.csv"), results(rep / "results.csv")
+    out = []
+    for s in STRATEGIES:
+        a, b = per_radius(flat, s), per_radius(turned, s)
+        lost = sum(y < x for x, y in zip(a, b, strict=True))
+        out.append({"name": f"round peg, holes turned ±15°: {s}, radii that lost", "value": float(lost),
+                    "unit": f"of {len(a)}", "note": f"turned {' '.join(map(str, b))} ({sum(b)}/40) against "
+                                                    f"untilted {' '.join(map(str, a))} ({sum(a)}/40); robot 0"})  # fmt: skip
+    return out
 
 
 def learning(d: Path) -> list[dict]:

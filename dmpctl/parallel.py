@@ -92,7 +92,8 @@ def run_tasks(
     if not tasks:
         return
     if backend == "ray":
-        _run_ray(fn, tasks, on_result, workers, address, retries)
+        with sigterm_as_interrupt():
+            _run_ray(fn, tasks, on_result, workers, address, retries)
     elif workers <= 1:
         for i, task in enumerate(tasks):
             on_result(i, fn(task))
@@ -236,18 +237,6 @@ def _init_ray(workers: int, address: str | None) -> Any:
 
 
 def _run_ray(
-    fn: Callable[[Any], Any],
-    tasks: Sequence[Any],
-    on_result: OnResult,
-    workers: int,
-    address: str | None,
-    retries: int,
-) -> None:
-    with sigterm_as_interrupt():
-        _ray_rounds(fn, tasks, on_result, workers, address, retries)
-
-
-def _ray_rounds(
     fn: Callable[[Any], Any],
     tasks: Sequence[Any],
     on_result: OnResult,
