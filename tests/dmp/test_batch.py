@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from dmp_demos import (
     bump_demo,
     criterion,
     peg_demo,
+    realistic_model,
 )
 
 from dmpctl.dmp import (
@@ -17,6 +19,11 @@ from dmpctl.dmp import (
     linear_response,
     rollout,
 )
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 def test_batch_equals_single_rollouts():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dmp_demos import peg_demo, realistic_demo, relative_rmse
+from dmp_demos import peg_demo, realistic_demo, realistic_model, relative_rmse
 
 from dmpctl.dmp import (
     Formulation,
@@ -17,6 +17,11 @@ from dmpctl.dmp import (
 @pytest.fixture(scope="module")
 def demo():
     return realistic_demo()
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 def test_reproduces_a_realistic_demonstration(demo, model):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from dmp_demos import (
     bump_demo,
+    realistic_model,
     unforced_model,
 )
 
@@ -23,6 +24,11 @@ from dmpctl.dmp import (
     noise_level,
     rollout,
 )
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 def test_start_equals_goal_falls_back_to_unscaled_and_is_reproduced():

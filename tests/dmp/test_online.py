@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from dmp_demos import (
     closed_form,
+    realistic_model,
     unforced_model,
 )
 
@@ -14,6 +15,11 @@ from dmpctl.dmp import (
     rollout,
     step,
 )
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 def test_unforced_rollout_with_hooks_and_online_steps_is_the_closed_form():

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from dmp_demos import (
     closed_form,
     peg_demo,
+    realistic_model,
     unforced_model,
 )
 from hypothesis import given, settings
@@ -18,6 +20,11 @@ from dmpctl.dmp import (
     rollout,
 )
 from dmpctl.dmp.integrate import advance, propagate, step_matrices
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 @settings(max_examples=25, derandomize=True, deadline=None)

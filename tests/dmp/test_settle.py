@@ -8,6 +8,7 @@ from dmp_demos import (
     criterion,
     min_jerk,
     peg_demo,
+    realistic_model,
 )
 
 from dmpctl.dmp import (
@@ -17,6 +18,11 @@ from dmpctl.dmp import (
     fit,
     rollout,
 )
+
+
+@pytest.fixture(scope="module")
+def model():
+    return realistic_model()
 
 
 def test_settling_criterion(model):
