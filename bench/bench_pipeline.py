@@ -236,14 +236,19 @@ _RUN_ONE = (
 _USER_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
-def timed(args: list[str], repeat: int = 3) -> tuple[float, float, float, tuple[float, float]]:
+def timed(
+    args: list[str], repeat: int = 3, env: dict[str, str] | None = None
+) -> tuple[float, float, float, tuple[float, float]]:
     """Best wall time [s] of a whole process after one warm-up run, its peak resident memory [MB], best CPU
     time (user + system) [s], and the range of the 1-minute load average over the runs (the machine is shared:
     wall times scale with it, CPU times much less)."""
     best, peak, cpu, loads = float("inf"), 0.0, float("inf"), []
     for k in range(repeat + 1):
         out = subprocess.run(
-            [sys.executable, "-c", _RUN_ONE, *args], capture_output=True, text=True, env=_USER_ENV
+            [sys.executable, "-c", _RUN_ONE, *args],
+            capture_output=True,
+            text=True,
+            env={**_USER_ENV, **(env or {})},
         )
         wall, rss_kb, rc, cpu_s = out.stdout.split()
         if int(rc) != 0:
@@ -283,8 +288,10 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
 
     cpu_of = {}
 
-    def row(name: str, args: list, note: str = "", repeat: int = 3) -> float:
-        sec, mb, cpu, (lo, hi) = timed([str(a) for a in args], repeat)
+    def row(
+        name: str, args: list, note: str = "", repeat: int = 3, env: dict[str, str] | None = None
+    ) -> float:
+        sec, mb, cpu, (lo, hi) = timed([str(a) for a in args], repeat, env)
         rows.append({"name": f"whole process: {name}", "value": sec, "unit": "s",
                      "note": f"cpu {cpu:.3f} s; load {lo:.1f}-{hi:.1f}; peak {mb:.0f} MB{note}"})  # fmt: skip
         cpu_of[name] = cpu
@@ -315,6 +322,10 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     model = d / "model.json"
     gen40 = "dmpctl generate --no-plots, 40 holes"
     ours = with_imports(gen40, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"])
+    # stderr is a pipe in these rows, so the summary is plain text; on a terminal rich draws it (FORCE_COLOR
+    # asks rich to draw into the pipe all the same: its imports and rendering, as a person at a terminal sees)
+    row("dmpctl generate --no-plots, 40 holes, summary drawn by rich (as on a terminal)",
+        [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"], env={"FORCE_COLOR": "1"})  # fmt: skip
     row("dmpctl generate (with figure), 40 holes", [DMPCTL, "generate", model, "--out", d / "g40f"])
     # the same 40 goals for the movement_primitives script: dmpctl's IK (it has none), its demonstration
     from dmpctl.io.model import load_model

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import gc
+import importlib
 import json
 import os
 import sys
@@ -22,19 +23,15 @@ from typing import Any
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 # Collect cyclic garbage after 50,000 new container objects instead of 700: a command first imports ~350
-# modules (numpy, click, rich, its stages), objects that live as long as the process, and the default
+# modules (numpy, click, its stages), objects that live as long as the process, and the default
 # threshold runs ~100 collections over them that find nothing (6 % of a 0.25 s `generate`). Cycles are
 # still collected, in batches; the older generations keep their thresholds.
 gc.set_threshold(50_000, *gc.get_threshold()[1:])
 
 import click  # noqa: E402
-from rich.console import Console  # noqa: E402
 
 from dmpctl import __version__  # noqa: E402
 from dmpctl.errors import DmpctlError  # noqa: E402
-
-#: No :emoji: codes in what dmpctl prints: rich would load its 4,000-entry emoji table to look for them.
-console = Console(stderr=True, emoji=False)
 
 
 def _fail(message: str) -> None:
@@ -94,7 +91,30 @@ def print_summary(summary: dict[str, Any], as_json: bool, render: Callable[[dict
 json_option = click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
+#: The module of :mod:`dmpctl.commands` that defines each command. A command's module is imported when the
+#: command is run or listed, so ``dmpctl generate`` does not build the options of record, execute and sweep.
+COMMAND_MODULES = {
+    "convert": "learn", "fit": "learn", "generate": "learn",
+    "record": "run", "execute": "run", "evaluate": "run",
+    "sweep": "sweep",
+}  # fmt: skip
+
+
+class LazyGroup(click.Group):
+    """A group whose commands register themselves when their module is imported, on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMAND_MODULES)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in COMMAND_MODULES and cmd_name not in self.commands:
+            importlib.import_module(f"dmpctl.commands.{COMMAND_MODULES[cmd_name]}")
+        return super().get_command(ctx, cmd_name)
+
+
+@click.group(
+    cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110}
+)
 @click.version_option(__version__, prog_name="dmpctl")
 @click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
 def cli(debug: bool) -> None:
@@ -120,7 +140,3 @@ def main() -> None:
         # The process ends here: spare the interpreter its last full collection over every object of the
         # imports (modules are torn down by reference counting all the same; ~4 % of `generate`).
         gc.freeze()
-
-
-# the commands register themselves on import
-from dmpctl import commands  # noqa: E402,F401

@@ -1,4 +1,5 @@
-"""A rich progress bar for long work, silent when the output is machine-readable (--json) or not a terminal."""
+"""A rich progress bar for long work, silent when the output is machine-readable (--json) or not a terminal
+(:func:`dmpctl.output.on_terminal`: then no rich is imported)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import contextlib
 from collections.abc import Iterator
 from typing import Any
 
-from rich.console import Console
+from dmpctl.output import on_terminal
 
 
 class HiddenProgress:
@@ -27,10 +28,10 @@ class HiddenProgress:
 def progress_bar(quiet: bool = False) -> Iterator[Any]:
     """A Progress on stderr; ``quiet`` or a stderr that is not a terminal (where rich's transient bar shows
     nothing) yields a :class:`HiddenProgress` with the same calls."""
-    console = Console(stderr=True, quiet=quiet, emoji=False)  # no emoji table (cli.py)
-    if quiet or not console.is_terminal or console.is_dumb_terminal:
+    if quiet or not on_terminal():
         yield HiddenProgress()
         return
+    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -48,5 +49,6 @@ def progress_bar(quiet: bool = False) -> Iterator[Any]:
         TextColumn("eta", markup=False),
         TimeRemainingColumn(),  # from the rate since the start (a resumed sweep starts at what was done)
     )
+    console = Console(stderr=True, emoji=False)  # no :emoji: codes: rich would load its emoji table
     with Progress(*columns, console=console, transient=True) as progress:
         yield progress

@@ -7,6 +7,7 @@ Each check runs the command as the console script does (``dmpctl.cli:main``) in 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -21,9 +22,10 @@ NOT_FOR_GENERATE = (
     "jsonschema",  # python-jsonschema words the error of an invalid file only
     "rosbags",
     "mujoco",
-    "rich._emoji_codes",  # rich's 4,000-entry emoji table: dmpctl prints no :emoji: codes
-    "rich.progress",  # stderr is not a terminal here: rich would draw no bar, so none is made
+    "rich",  # stderr is a pipe here: the summary is plain text and there is no progress bar (dmpctl/output.py)
 )
+#: The modules of the other commands (cli.COMMAND_MODULES): `--help` lists them all, `generate` needs its own.
+OTHER_COMMANDS = ("dmpctl.commands.run", "dmpctl.commands.sweep")
 
 _RUN = (
     "import gc, json, sys\n"
@@ -38,8 +40,14 @@ _RUN = (
 )
 
 
+#: what the user's environment would say to rich: draw anyway
+_NOT_FORCED = {k: v for k, v in os.environ.items() if k not in ("FORCE_COLOR", "TTY_COMPATIBLE")}
+
+
 def run_main(*args) -> dict:
-    out = subprocess.run([sys.executable, "-c", _RUN, *map(str, args)], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", _RUN, *map(str, args)], capture_output=True, text=True, env=_NOT_FORCED
+    )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -52,7 +60,7 @@ def test_generate_imports_only_what_it_uses(pipeline, tmp_path):
     run = run_main("generate", pipeline["model"], "--out", tmp_path / "holes", "--no-plots")
     assert run["code"] == 0
     assert (tmp_path / "holes" / "hole_1.csv").is_file()
-    assert [m for m in NOT_FOR_GENERATE if loaded(run["modules"], m)] == []
+    assert [m for m in (*NOT_FOR_GENERATE, *OTHER_COMMANDS) if loaded(run["modules"], m)] == []
     assert loaded(run["modules"], "numpy") and loaded(run["modules"], "orjson")  # the check sees imports
 
 
@@ -77,3 +85,17 @@ def test_fit_imports_no_dtw_filter(pipeline, tmp_path):
     assert run["code"] == 0
     assert not loaded(run["modules"], "scipy.ndimage")
     assert not loaded(run["modules"], "matplotlib")
+
+
+def test_every_command_is_found_in_the_module_the_group_names():
+    """cli.COMMAND_MODULES is what the lazy group imports for a command: it must name each command's module,
+    and every command the modules define must be in it."""
+    import importlib
+
+    from dmpctl.cli import COMMAND_MODULES, cli
+
+    for module in set(COMMAND_MODULES.values()):
+        importlib.import_module(f"dmpctl.commands.{module}")
+    assert sorted(cli.commands) == sorted(COMMAND_MODULES)
+    for name, command in cli.commands.items():
+        assert command.callback.__module__ == f"dmpctl.commands.{COMMAND_MODULES[name]}", name

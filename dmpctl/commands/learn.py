@@ -6,9 +6,8 @@ from pathlib import Path
 from typing import Any
 
 import click
-from rich.table import Table
 
-from dmpctl.cli import cli, console, handle_errors, json_option, print_summary
+from dmpctl.cli import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     PEG_CHOICES,
     command_line,
@@ -17,6 +16,7 @@ from dmpctl.commands.options import (
     robot_options,
 )
 from dmpctl.models import DEFAULT_SCALING, SPACES
+from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 
 

@@ -6,14 +6,14 @@ from pathlib import Path
 from typing import Any
 
 import click
-from rich.table import Table
 
-from dmpctl.cli import cli, console, handle_errors, json_option, print_summary
+from dmpctl.cli import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     ROBOT_SEED_HELP,
     float_list,
     peg_option,
 )
+from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 
 

@@ -7,9 +7,9 @@ from typing import Any
 
 import click
 from click.core import ParameterSource
-from rich.table import Table
 
-from dmpctl.cli import cli, console, handle_errors, json_option, print_summary
+from dmpctl.cli import cli, handle_errors, json_option, print_summary
+from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 
 

@@ -12,7 +12,7 @@
 * :func:`plot_search_paths`: the tip's path over the surface relative to the true hole during the longest
   searches, and the distribution of the search times.
 * :func:`plot_convergence`: an iterative strategy (ILC) per iteration: successes, peak force, episode time.
-* :func:`success_table`: the per-radius success table as a rich Table (the CLI prints it).
+* :func:`success_table`: the per-radius success table as a :class:`~dmpctl.output.Table` (the CLI prints it).
 
 Every plot function takes plain data and a path, writes the PNG atomically and returns the path.
 """
@@ -29,9 +29,9 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no screen on a build machine
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from rich.table import Table  # noqa: E402
 
 from dmpctl.io.atomic import atomic_write_bytes  # noqa: E402
+from dmpctl.output import Table  # noqa: E402
 from dmpctl.report.rates import POOLED  # noqa: E402
 
 #: Marker and colour per outcome class: success green, failures in reds/oranges with distinct markers.
@@ -364,7 +364,7 @@ def _first_contact(episodes: Sequence[Mapping[str, Any]], threshold_n: float = 2
 
 
 def success_table(summary: Mapping[str, Any]) -> Table:
-    """The summary's success ratios per radius and strategy, and overall, as a rich Table."""
+    """The summary's success ratios per radius and strategy, and overall, as a table."""
     strategies = list(summary.get("strategies", []))
     table = Table(title="insertion success per distance from the taught hole")
     table.add_column("radius [mm]", justify="right")

@@ -1,0 +1,140 @@
+"""What the commands print for people, on stderr: tables and lines of text.
+
+On a terminal rich draws them (boxes, colour, wrapping to the window). To a pipe or a file — a Makefile's
+log, a batch job, ``2>&1 | tee`` — they are plain text: the title, the header and the rows in aligned
+columns, markup tags dropped, lines never wrapped, so a log can be grepped and diffed; and a command whose
+output is piped imports no rich (40-60 ms of a 0.3 s ``generate``). ``FORCE_COLOR`` or ``TTY_COMPATIBLE``
+(rich's own variables) ask for rich's drawing anywhere. Machines read ``--json`` on stdout instead.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import unicodedata
+from dataclasses import dataclass, field
+from typing import Any
+
+#: A rich markup tag: ``[yellow]``, ``[/]``, ``[bold red]`` — an opening bracket, then a lower-case letter,
+#: ``#``, ``/`` or ``@`` (what rich parses as a tag; ``[0.1, 0.2]`` or ``[Errno 2]`` are text to it too).
+_TAG = re.compile(r"(?<!\\)\[[a-z#/@][^\[\]]*\]")
+
+
+def on_terminal() -> bool:
+    """Whether stderr is drawn for a person: a terminal that is not dumb, or rich's variables forcing it."""
+    if os.environ.get("FORCE_COLOR") or os.environ.get("TTY_COMPATIBLE") == "1":
+        return True
+    stream = sys.stderr
+    try:
+        tty = stream.isatty()
+    except (AttributeError, ValueError):  # a closed or replaced stream
+        return False
+    return tty and os.environ.get("TERM", "").lower() not in ("dumb", "unknown")
+
+
+def plain(text: str) -> str:
+    """``text`` without its markup tags (rich's escaped ``\\[`` becomes ``[``)."""
+    return _TAG.sub("", text).replace("\\[", "[")
+
+
+def width(text: str) -> int:
+    """Columns ``text`` takes on a terminal: combining marks (the dot of q̇) take none, wide characters two."""
+    return sum(
+        0 if unicodedata.combining(c) else 2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in text
+    )
+
+
+@dataclass
+class Column:
+    header: str
+    justify: str = "left"
+    #: rich's column options (no_wrap, min_width, max_width, overflow, style): drawing only
+    rich: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Table:
+    """A table of text cells: rows, optionally in sections, under a title."""
+
+    title: str = ""
+    columns: list[Column] = field(default_factory=list)
+    rows: list[list[str]] = field(default_factory=list)
+    #: indices into ``rows`` before which a section starts (a rule across the table)
+    sections: list[int] = field(default_factory=list)
+    #: rich's style of each row (``"bold"``: a total), drawing only
+    styles: list[str | None] = field(default_factory=list)
+
+    @property
+    def row_count(self) -> int:
+        return len(self.rows)
+
+    def add_column(self, header: str, justify: str = "left", **rich_options: Any) -> None:
+        if justify not in ("left", "right", "center"):
+            raise ValueError(f"justify must be left, right or center, not {justify!r}")
+        self.columns.append(Column(header, justify, rich_options))
+
+    def add_row(self, *cells: str, style: str | None = None) -> None:
+        if len(cells) != len(self.columns):
+            raise ValueError(f"{len(cells)} cells for {len(self.columns)} columns")
+        self.rows.append([str(c) for c in cells])
+        self.styles.append(style)
+
+    def add_section(self) -> None:
+        self.sections.append(len(self.rows))
+
+    def text(self) -> str:
+        """The table as plain text: title, header, a rule, the rows (two spaces between columns)."""
+        cells = [[plain(c.header) for c in self.columns]] + [[plain(x) for x in r] for r in self.rows]
+        widths = [max(width(row[j]) for row in cells) for j in range(len(self.columns))]
+
+        def line(row: list[str]) -> str:
+            out = []
+            for cell, w, col in zip(row, widths, self.columns, strict=True):
+                pad = w - width(cell)
+                left = {"left": 0, "right": pad, "center": pad // 2}[col.justify]
+                out.append(" " * left + cell + " " * (pad - left))
+            return "  ".join(out).rstrip()
+
+        rule = "  ".join("-" * w for w in widths)
+        lines = [plain(self.title)] if self.title else []
+        lines += [line(cells[0]), rule]
+        for k, row in enumerate(cells[1:]):
+            if k in self.sections and k > 0:
+                lines.append(rule)
+            lines.append(line(row))
+        return "\n".join(lines)
+
+    def to_rich(self):
+        """The same table as a rich Table."""
+        from rich.table import Table as RichTable
+
+        table = RichTable(title=self.title or None)
+        for c in self.columns:
+            table.add_column(c.header, justify=c.justify, **c.rich)
+        for k, row in enumerate(self.rows):
+            if k in self.sections and k > 0:
+                table.add_section()
+            table.add_row(*row, style=self.styles[k])
+        return table
+
+
+class Output:
+    """stderr for people: rich on a terminal (made on first use), plain text elsewhere (see the module)."""
+
+    def __init__(self) -> None:
+        self._rich = None
+
+    def print(self, item: str | Table = "") -> None:
+        if on_terminal():
+            if self._rich is None:
+                from rich.console import Console
+
+                # no :emoji: codes in what dmpctl prints: rich would load its 4,000-entry emoji table
+                self._rich = Console(stderr=True, emoji=False)
+            self._rich.print(item.to_rich() if isinstance(item, Table) else item)
+        else:
+            sys.stderr.write((item.text() if isinstance(item, Table) else plain(item)) + "\n")
+
+
+console = Output()
