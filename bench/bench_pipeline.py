@@ -324,8 +324,10 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     ours = with_imports(gen40, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"])
     # stderr is a pipe in these rows, so the summary is plain text; on a terminal rich draws it (FORCE_COLOR
     # asks rich to draw into the pipe all the same: its imports and rendering, as a person at a terminal sees)
-    row("dmpctl generate --no-plots, 40 holes, summary drawn by rich (as on a terminal)",
-        [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"], env={"FORCE_COLOR": "1"})  # fmt: skip
+    gen40_rich = "dmpctl generate --no-plots, 40 holes, summary drawn by rich (as on a terminal)"
+    drawn = row(
+        gen40_rich, [DMPCTL, "generate", model, "--out", d / "g40", "--no-plots"], env={"FORCE_COLOR": "1"}
+    )
     row("dmpctl generate (with figure), 40 holes", [DMPCTL, "generate", model, "--out", d / "g40f"])
     # the same 40 goals for the movement_primitives script: dmpctl's IK (it has none), its demonstration
     from dmpctl.io.model import load_model
@@ -341,7 +343,9 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     theirs = row(mp40, [sys.executable, ROOT / "bench" / "mp_generate.py", d / "mp_input.npz", d / "mp40"],
                  "; configure + open_loop + to_csv per hole, IK given")  # fmt: skip
     rows.append({"name": "whole process: speed-up of dmpctl generate, 40 holes", "value": theirs / ours, "unit": "×",
-                 "note": f"target ≥ 10×; wall times of the two rows above; CPU times {cpu_of[mp40] / cpu_of[gen40]:.1f}×"})  # fmt: skip
+                 "note": f"target ≥ 10×; wall times of '{gen40}' and of the script; CPU times "
+                         f"{cpu_of[mp40] / cpu_of[gen40]:.1f}×; drawn by rich {theirs / drawn:.1f}× "
+                         f"(CPU {cpu_of[mp40] / cpu_of[gen40_rich]:.1f}×)"})  # fmt: skip
     for per, fmt in ((200, "csv"), (200, "npz"), (1000, "npz")):
         out = d / f"g{per}{fmt}"
         sec = row(f"dmpctl generate --no-plots --format {fmt}, {5 * per} holes",
