@@ -81,7 +81,7 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def print_summary(summary: dict[str, Any], as_json: bool, render: Callable[[dict[str, Any]], None]) -> None:
-    """Machine-readable JSON on stdout with --json, else a rich rendering for people."""
+    """Machine-readable JSON on stdout with --json, else ``render`` for people (:mod:`dmpctl.output`)."""
     if as_json:
         click.echo(json.dumps(summary, indent=2, default=str))
     else:

@@ -2,23 +2,21 @@
 
 On a terminal rich draws them (boxes, colour, wrapping to the window). To a pipe or a file — a Makefile's
 log, a batch job, ``2>&1 | tee`` — they are plain text: the title, the header and the rows in aligned
-columns, markup tags dropped, lines never wrapped, so a log can be grepped and diffed; and a command whose
-output is piped imports no rich (40-60 ms of a 0.3 s ``generate``). ``FORCE_COLOR`` or ``TTY_COMPATIBLE``
-(rich's own variables) ask for rich's drawing anywhere. Machines read ``--json`` on stdout instead.
+columns, lines never wrapped, so a log can be grepped and diffed; and a command whose output is piped
+imports no rich (40-60 ms of a 0.3 s ``generate``). ``FORCE_COLOR`` or ``TTY_COMPATIBLE`` (rich's own
+variables) ask for rich's drawing anywhere. Machines read ``--json`` on stdout instead.
+
+Text is printed as it is, never parsed as rich markup: a unit like ``[mm]`` in a header, a file name or a
+refusal's reason in brackets shows as written. Colour comes only from a line's ``label`` (``note:``).
 """
 
 from __future__ import annotations
 
 import os
-import re
 import sys
 import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
-
-#: A rich markup tag: ``[yellow]``, ``[/]``, ``[bold red]`` — an opening bracket, then a lower-case letter,
-#: ``#``, ``/`` or ``@`` (what rich parses as a tag; ``[0.1, 0.2]`` or ``[Errno 2]`` are text to it too).
-_TAG = re.compile(r"(?<!\\)\[[a-z#/@][^\[\]]*\]")
 
 
 def on_terminal() -> bool:
@@ -31,11 +29,6 @@ def on_terminal() -> bool:
     except (AttributeError, ValueError):  # a closed or replaced stream
         return False
     return tty and os.environ.get("TERM", "").lower() not in ("dumb", "unknown")
-
-
-def plain(text: str) -> str:
-    """``text`` without its markup tags (rich's escaped ``\\[`` becomes ``[``)."""
-    return _TAG.sub("", text).replace("\\[", "[")
 
 
 def width(text: str) -> int:
@@ -85,7 +78,7 @@ class Table:
 
     def text(self) -> str:
         """The table as plain text: title, header, a rule, the rows (two spaces between columns)."""
-        cells = [[plain(c.header) for c in self.columns]] + [[plain(x) for x in r] for r in self.rows]
+        cells = [[c.header for c in self.columns]] + self.rows
         widths = [max(width(row[j]) for row in cells) for j in range(len(self.columns))]
 
         def line(row: list[str]) -> str:
@@ -97,7 +90,7 @@ class Table:
             return "  ".join(out).rstrip()
 
         rule = "  ".join("-" * w for w in widths)
-        lines = [plain(self.title)] if self.title else []
+        lines = [self.title] if self.title else []
         lines += [line(cells[0]), rule]
         for k, row in enumerate(cells[1:]):
             if k in self.sections and k > 0:
@@ -108,14 +101,15 @@ class Table:
     def to_rich(self):
         """The same table as a rich Table."""
         from rich.table import Table as RichTable
+        from rich.text import Text  # text, not markup
 
-        table = RichTable(title=self.title or None)
+        table = RichTable(title=Text(self.title, style="italic") if self.title else None)
         for c in self.columns:
-            table.add_column(c.header, justify=c.justify, **c.rich)
+            table.add_column(Text(c.header), justify=c.justify, **c.rich)
         for k, row in enumerate(self.rows):
             if k in self.sections and k > 0:
                 table.add_section()
-            table.add_row(*row, style=self.styles[k])
+            table.add_row(*map(Text, row), style=self.styles[k])
         return table
 
 
@@ -125,16 +119,26 @@ class Output:
     def __init__(self) -> None:
         self._rich = None
 
-    def print(self, item: str | Table = "") -> None:
-        if on_terminal():
-            if self._rich is None:
-                from rich.console import Console
+    def print(self, item: str | Table = "", label: str | None = None, style: str = "yellow") -> None:
+        """A table, or a line of text as it is; ``label`` (``note``, ``warning``) goes before the line as
+        ``label: ``, in ``style`` on a terminal."""
+        line = item if isinstance(item, Table) else (f"{label}: {item}" if label else item)
+        if not on_terminal():
+            sys.stderr.write((line.text() if isinstance(line, Table) else line) + "\n")
+            return
+        if self._rich is None:
+            from rich.console import Console
 
-                # no :emoji: codes in what dmpctl prints: rich would load its 4,000-entry emoji table
-                self._rich = Console(stderr=True, emoji=False)
-            self._rich.print(item.to_rich() if isinstance(item, Table) else item)
+            # no :emoji: codes in what dmpctl prints: rich would load its 4,000-entry emoji table
+            self._rich = Console(stderr=True, emoji=False, markup=False, highlight=False)
+        if isinstance(item, Table):
+            self._rich.print(item.to_rich())
+        elif label:
+            from rich.text import Text
+
+            self._rich.print(Text.assemble((label, style), f": {item}"))
         else:
-            sys.stderr.write((item.text() if isinstance(item, Table) else plain(item)) + "\n")
+            self._rich.print(item)
 
 
 console = Output()

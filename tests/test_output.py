@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 import pty
 import subprocess
@@ -10,18 +11,18 @@ import threading
 
 import pytest
 
-from dmpctl.output import Output, Table, plain, width
+from dmpctl.output import Output, Table, width
 
 BOX = set("┏┓┗┛━┃┡┩│└┘─")
 
 
 def grid() -> Table:
-    table = Table(title="generate → [bold]out[/]")
+    table = Table(title="generate → out [mm]")
     table.add_column("r mm", justify="right")
     table.add_column("max q̇ °/s", justify="right")  # a combining dot: 9 columns on a terminal, 10 code points
     table.add_column("note")
     table.add_row("30", "10.1", "ok")
-    table.add_row("150", "12.8", "[yellow]slow[/]")
+    table.add_row("150", "12.8", "[hole 3]")
     table.add_section()
     table.add_row("all", "12.8", "[0.1, 0.2]")
     return table
@@ -29,24 +30,28 @@ def grid() -> Table:
 
 def test_plain_table_aligns_columns_by_terminal_width():
     lines = grid().text().splitlines()
-    assert lines[0] == "generate → out"
+    assert lines[0] == "generate → out [mm]"
     header, rule, *rows = lines[1:]
     assert header.split("  ") == ["r mm", "max q̇ °/s", "note"]
     assert rule == "----  ---------  ----------"  # the rule is as wide as each column's widest cell
     assert rows == [
         "  30       10.1  ok",
-        " 150       12.8  slow",
+        " 150       12.8  [hole 3]",
         "----  ---------  ----------",  # the section
         " all       12.8  [0.1, 0.2]",
     ]
 
 
-def test_markup_tags_are_dropped_and_text_in_brackets_is_kept():
-    assert plain("[yellow]warning[/]: x") == "warning: x"
-    assert plain("[bold red]incomplete[/]: 3 of 4") == "incomplete: 3 of 4"
-    for text in ("leaves [-6.2832, 6.2832] rad", "[Errno 2] No such file", "a \\[literal] tag"):
-        assert "[" in plain(text) and "]" in plain(text)
-    assert plain("a \\[literal] tag") == "a [literal] tag"
+def test_text_is_never_markup():
+    """A unit in brackets, a file name or a reason: shown as written by both renderers (rich would drop
+    ``[mm]`` or ``[hole 3]`` as a style tag if it parsed them)."""
+    from rich.console import Console
+
+    rich_console = Console(file=io.StringIO(), width=200, color_system=None)
+    rich_console.print(grid().to_rich())
+    drawn = rich_console.file.getvalue()
+    for text in ("generate → out [mm]", "[hole 3]", "[0.1, 0.2]", "max q̇ °/s"):
+        assert text in grid().text() and text in drawn
     assert width("q̇") == 1 and width("表") == 2 and width("abc") == 3
 
 
@@ -61,9 +66,9 @@ def test_rows_must_fill_the_columns():
 
 def test_the_rich_rendering_has_the_same_cells():
     rich_table = grid().to_rich()
-    assert [c.header for c in rich_table.columns] == ["r mm", "max q̇ °/s", "note"]
+    assert [str(c.header) for c in rich_table.columns] == ["r mm", "max q̇ °/s", "note"]
     assert rich_table.row_count == 3
-    assert list(rich_table.columns[0].cells) == ["30", "150", "all"]
+    assert [str(c) for c in rich_table.columns[0].cells] == ["30", "150", "all"]
     assert rich_table.rows[1].end_section  # the section starts after the second row
 
 
@@ -72,18 +77,21 @@ def test_a_pipe_gets_plain_text(capsys, monkeypatch):
         monkeypatch.delenv(var, raising=False)
     out = Output()
     out.print(grid())
-    out.print("[yellow]note[/]: no force profile")
+    out.print("no force profile [fx, fy, fz]", label="note")
     err = capsys.readouterr().err
     assert not BOX & set(err) and "\x1b" not in err
-    assert err.splitlines()[-1] == "note: no force profile"
+    assert err.splitlines()[-1] == "note: no force profile [fx, fy, fz]"
     assert out._rich is None  # rich was never loaded for it
 
 
 def test_force_color_asks_for_rich(capsys, monkeypatch):
     monkeypatch.setenv("FORCE_COLOR", "1")
-    Output().print(grid())
+    out = Output()
+    out.print(grid())
+    out.print("leaves [0.1, 0.2] rad", label="refused", style="bold red")
     err = capsys.readouterr().err
     assert BOX & set(err) and "\x1b[" in err
+    assert "\x1b[1;31mrefused\x1b[0m: leaves [0.1, 0.2] rad" in err  # the label coloured, the text as it is
 
 
 def test_a_terminal_gets_rich():

@@ -78,7 +78,7 @@ def convert(inputs, out_dir, joint_topic, wrench_topic, pose_topic, wrench_frame
         console.print(table)
         for r in summary["inputs"]:
             for note in r.get("notes", []):
-                console.print(f"[yellow]note[/]: {Path(r['input']).name}: {note}")
+                console.print(f"{Path(r['input']).name}: {note}", label="note")
 
     print_summary({"out": str(out_dir), "inputs": rows}, as_json, render)
 
@@ -175,7 +175,7 @@ def fit(inputs, out_path, space, basis, scaling, align, method, orientation, no_
             f"{s['demos']} demonstration(s), basis {s['n_basis']}, scaling {s['scaling']}, align {s['align']}"
         )
         for note in s.get("notes", []):
-            console.print(f"[yellow]note[/]: {note}")
+            console.print(note, label="note")
         for f in s.get("figures", []):
             console.print(f"figure: {f}")
 
@@ -318,12 +318,12 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
                     "(the default)" if s.get("scaling") == "g-y0" else ""
                 )  # fmt: skip
                 console.print(
-                    f"[yellow]warning[/]: generated insertions leave the hole axis by up to {worst:.1f} mm{hint}"
+                    f"generated insertions leave the hole axis by up to {worst:.1f} mm{hint}", label="warning"
                 )
             for note in s.get("notes", []):
-                console.print(f"[yellow]note[/]: {note}")
+                console.print(note, label="note")
             for r in s.get("refused", []):
-                console.print(f"[yellow]refused[/] hole {r['hole_id']}: {r['reason']}")
+                console.print(f"hole {r['hole_id']}: {r['reason']}", label="refused")
         else:
             console.print(f"wrote {s['trajectory']} ({s['samples']} samples, {s['duration_s']:.2f} s)")
         for f in s.get("figures", []):

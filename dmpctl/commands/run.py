@@ -365,7 +365,9 @@ def evaluate(run_dirs, out_dir, no_plots, allow_incomplete, as_json):
 
         if not s["plan"]["complete"]:
             p = s["plan"]
-            console.print(f"[bold red]incomplete[/]: {p['found']} of {p['planned']} planned episodes ran")
+            console.print(
+                f"{p['found']} of {p['planned']} planned episodes ran", label="incomplete", style="bold red"
+            )
         console.print(success_table(s))
         if s.get("align_phases"):
             table = Table(title="align: time and peak torque (about the tool point) per phase")

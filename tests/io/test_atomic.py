@@ -113,8 +113,8 @@ def test_the_directory_is_exchanged_in_one_step_where_the_system_can(tmp_path):
             (stage / "f").write_text("2")
         assert (out / "f").read_text() == "2"
         assert (out.stat().st_ino != before) == supported
-        if not supported:
-            assert os.listdir(old) == ["f"]
+        # the reader's directory: the old one, emptied and removed after the exchange; else the same one
+        assert os.listdir(old) == ([] if supported else ["f"])
     finally:
         os.close(old)
 
