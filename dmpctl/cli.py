@@ -13,6 +13,7 @@ import importlib
 import json
 import os
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -31,13 +32,16 @@ gc.set_threshold(50_000, *gc.get_threshold()[1:])
 import click  # noqa: E402
 
 from dmpctl import __version__  # noqa: E402
-from dmpctl.errors import DmpctlError  # noqa: E402
+from dmpctl.errors import DmpctlError, Interrupted  # noqa: E402
 
 
 def _fail(message: str) -> None:
     click.echo(f"error: {message}", err=True)
     sys.exit(1)
 
+
+#: Set when Ctrl-C or SIGTERM stopped the command (see :func:`main`).
+_INTERRUPTED = threading.Event()
 
 #: The parameter names under which commands take their output (``--out``); it is locked while they run.
 OUT_PARAMS = ("out_dir", "out_path")
@@ -66,6 +70,8 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             # dmp/ is imported only by the commands that use it (the --help floor), so its error type is too
             from dmpctl.dmp.errors import DMPError
 
+            if isinstance(exc, Interrupted):
+                _INTERRUPTED.set()
             if debug or not isinstance(exc, DmpctlError | DMPError | OSError):
                 raise
             if isinstance(exc, OSError) and not isinstance(exc, DmpctlError):
@@ -73,6 +79,7 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
                 _fail(f"{name}{exc.strerror or exc}")
             _fail(str(exc))
         except KeyboardInterrupt:
+            _INTERRUPTED.set()
             if debug:
                 raise
             _fail("interrupted")
@@ -136,6 +143,20 @@ def cli(debug: bool) -> None:
 def main() -> None:
     try:
         cli(prog_name="dmpctl")
+    except SystemExit as exc:
+        if _INTERRUPTED.is_set():
+            # Ctrl-C or SIGTERM: the command's own clean-up has run (workers terminated, every output whole or
+            # absent, the lock released) and its message is out. End here: the interpreter's exit would still
+            # join every thread, and the manager thread of an interrupted ProcessPoolExecutor can wait forever
+            # (on a future or a pipe a terminated worker left behind: execute once hung 20 s after its Ctrl-C).
+            if "multiprocessing" in sys.modules:  # what its exit handler does first, without joining threads:
+                from multiprocessing import util  # unlink the pool's semaphores (else the resource tracker
+
+                util._run_finalizers(0)  # warns of "leaked semaphore objects" while it removes them)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code if isinstance(exc.code, int) else 1)
+        raise
     finally:
         # The process ends here: spare the interpreter its last full collection over every object of the
         # imports (modules are torn down by reference counting all the same; ~4 % of `generate`).

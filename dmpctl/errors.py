@@ -30,6 +30,10 @@ class DataError(DmpctlError):
         return f"{prefix}: {self.message}" if prefix else self.message
 
 
+class Interrupted(DmpctlError):
+    """Ctrl-C (or SIGTERM) stopped the command after keeping what had finished; the message says what."""
+
+
 class UnreachableError(DmpctlError):
     """A pose the robot cannot reach (IK has no solution within the joint limits)."""
 

@@ -16,7 +16,10 @@ import os
 import sys
 import unicodedata
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import rich.table
 
 
 def on_terminal() -> bool:
@@ -98,7 +101,7 @@ class Table:
             lines.append(line(row))
         return "\n".join(lines)
 
-    def to_rich(self):
+    def to_rich(self) -> rich.table.Table:
         """The same table as a rich Table."""
         from rich.table import Table as RichTable
         from rich.text import Text  # text, not markup

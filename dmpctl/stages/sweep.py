@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from dmpctl import __version__
-from dmpctl.errors import DataError, DmpctlError
+from dmpctl.errors import DataError, DmpctlError, Interrupted
 from dmpctl.io.atomic import atomic_write_text
 from dmpctl.io.lock import output_lock
 from dmpctl.io.schema import read_json, validate_document
@@ -61,10 +61,6 @@ RESULT_COLUMNS = (
 )  # fmt: skip
 
 Progress = Any
-
-
-class Interrupted(DmpctlError):
-    """Ctrl-C: the finished episodes are kept; ``--resume`` runs the others."""
 
 
 # ------------------------------------------------------------------------------------------------ the plan

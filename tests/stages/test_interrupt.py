@@ -137,3 +137,34 @@ def _first_missing(plan: dict, logs: list[Path]) -> str:
     found = {(p.parent.name, int(p.stem.split("_")[1])) for p in logs}
     e = next(e for e in plan["episodes"] if (e["strategy"], e["hole_id"]) not in found)
     return f"{e['hole_id']} {e['strategy']}"
+
+
+#: An interrupted command with a thread that never ends, as a ProcessPoolExecutor's manager thread can be after
+#: its workers are terminated (waiting on what a dead worker left behind): the interpreter's exit joins it.
+_STUCK = (
+    "import sys, threading\n"
+    "import dmpctl.stages.generate as stage\n"
+    "from dmpctl.cli import main\n"
+    "threading.Thread(target=threading.Event().wait, name='stuck').start()\n"
+    "def interrupted(*args, **kwargs):\n"
+    "    raise KeyboardInterrupt\n"
+    "stage.generate = interrupted\n"
+    "sys.argv = ['dmpctl', *sys.argv[1:]]\n"
+    "main()\n"
+)
+
+
+def test_an_interrupted_command_ends_without_waiting_for_stuck_threads(pipeline, tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _STUCK, "generate", str(pipeline["model"]), "--out", str(tmp_path / "holes")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        code = proc.wait(timeout=STOP_WITHIN_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 1
+    assert proc.stderr.read().strip().endswith("error: interrupted")
+    assert not (tmp_path / "holes").exists()
