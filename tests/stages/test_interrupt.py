@@ -4,6 +4,7 @@ missing; a second command writing the same --out meanwhile is refused."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -40,8 +41,9 @@ def alive_in_group(pgid: int) -> list[int]:
 
 def start(*args: str) -> subprocess.Popen:
     """A dmpctl command in its own process group, as a shell runs a foreground job."""
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # SIGABRT prints every thread's stack (see ctrl_c)
     return subprocess.Popen([DMPCTL, *args], start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
 
 
 def wait_for(condition, proc: subprocess.Popen, what: str) -> None:
@@ -61,10 +63,13 @@ def ctrl_c(proc: subprocess.Popen, group: bool = True, sig: int = signal.SIGINT)
         os.kill(proc.pid, sig)
     try:
         code = proc.wait(timeout=STOP_WITHIN_S)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    except subprocess.TimeoutExpired:
+        os.kill(proc.pid, signal.SIGABRT)  # where it hangs: faulthandler's dump of every thread
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=5)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        pytest.fail(f"still running {STOP_WITHIN_S} s after the signal:\n{proc.stderr.read()[-6000:]}")
     stopped = time.monotonic() - t0
     err = proc.stderr.read()
     deadline = time.monotonic() + 5.0
