@@ -148,11 +148,14 @@ def main() -> None:
             # Ctrl-C or SIGTERM: the command's own clean-up has run (workers terminated, every output whole or
             # absent, the lock released) and its message is out. End here: the interpreter's exit would still
             # join every thread, and the manager thread of an interrupted ProcessPoolExecutor can wait forever
-            # (on a future or a pipe a terminated worker left behind: execute once hung 20 s after its Ctrl-C).
-            if "multiprocessing" in sys.modules:  # what its exit handler does first, without joining threads:
-                from multiprocessing import util  # unlink the pool's semaphores (else the resource tracker
+            # on a future or a pipe a terminated worker left behind (the likely cause of an execute that once
+            # hung 20 s after its Ctrl-C).
+            if "multiprocessing" in sys.modules:
+                # what multiprocessing's exit handler does first, without joining threads: unlink the pool's
+                # semaphores (else its resource tracker warns of "leaked semaphore objects" as it removes them)
+                from multiprocessing import util
 
-                util._run_finalizers(0)  # warns of "leaked semaphore objects" while it removes them)
+                util._run_finalizers(0)
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(exc.code if isinstance(exc.code, int) else 1)
