@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -164,7 +165,45 @@ def run() -> list[dict]:
         rows.append({"name": "write 40 hole CSVs", "value": best_of(write), "unit": "s",
                      "note": f"{len(t)} rows × 13 columns each (orjson, dmpctl's writer)"})  # fmt: skip
         rows += writer_rows(t, Y, Yd, list(robot.joint_names))
+        data = [hole_csv(t, Y[i], Yd[i], list(robot.joint_names)) for i in range(len(Y))]
+        rows += commit_rows(tmp / "commit", data)
         rows += whole_process_rows(tmp, doc, robot)
+    return rows
+
+
+def commit_rows(base: Path, data: list[bytes], repeat: int = 5) -> list[dict]:
+    """Moving 40 newly written hole CSVs into a directory that holds the same names (a generate run again):
+    file by file, each renamed over its old copy, against one exchange of the two directories (io/atomic.py).
+    Each round writes the staged files afresh; the move and the removal of what is left are timed (median of
+    ``repeat``)."""
+    from dmpctl.io.atomic import _move_files, _swap_in
+
+    def once(move) -> float:
+        out, stage = base / "out", base / "stage"
+        stage.mkdir(parents=True)
+        for i, b in enumerate(data):
+            (stage / f"hole_{i}.csv").write_bytes(b)
+        t0 = time.perf_counter()
+        moved = move(stage, out)
+        shutil.rmtree(stage, ignore_errors=True)  # as staged_dir does (after an exchange: the old directory)
+        sec = time.perf_counter() - t0
+        if moved is False:
+            raise RuntimeError("the exchange is not available here")
+        return sec
+
+    rows = []
+    for name, move in (("file by file (rename over each old file)", _move_files),
+                       ("one exchange of the directories (renameat2)", _swap_in)):  # fmt: skip
+        once(_move_files)  # the directory to rewrite, holding the same 40 names
+        try:
+            secs = sorted(once(move) for _ in range(repeat))
+        except RuntimeError as exc:
+            rows.append({"name": f"move 40 rewritten hole CSVs in, {name}", "value": "–", "unit": "s",
+                         "note": str(exc)})  # fmt: skip
+            continue
+        rows.append({"name": f"move 40 rewritten hole CSVs in, {name}", "value": secs[len(secs) // 2],
+                     "unit": "s", "note": f"median of {repeat}; {sum(map(len, data)) / 1e6:.0f} MB"})  # fmt: skip
+        shutil.rmtree(base, ignore_errors=True)
     return rows
 
 

@@ -3,8 +3,9 @@
 On a terminal rich draws them (boxes, colour, wrapping to the window). To a pipe or a file — a Makefile's
 log, a batch job, ``2>&1 | tee`` — they are plain text: the title, the header and the rows in aligned
 columns, lines never wrapped, so a log can be grepped and diffed; and a command whose output is piped
-imports no rich (40-60 ms of a 0.3 s ``generate``). ``FORCE_COLOR`` or ``TTY_COMPATIBLE`` (rich's own
-variables) ask for rich's drawing anywhere. Machines read ``--json`` on stdout instead.
+imports no rich (0.04-0.05 s of a 0.25 s ``generate``: make bench, the ``drawn by rich`` row against the
+plain one). ``FORCE_COLOR`` or ``TTY_COMPATIBLE`` (rich's own variables) ask for rich's drawing anywhere.
+Machines read ``--json`` on stdout instead.
 
 Text is printed as it is, never parsed as rich markup: a unit like ``[mm]`` in a header, a file name or a
 refusal's reason in brackets shows as written. Colour comes only from a line's ``label`` (``note:``).
@@ -125,9 +126,9 @@ class Output:
     def print(self, item: str | Table = "", label: str | None = None, style: str = "yellow") -> None:
         """A table, or a line of text as it is; ``label`` (``note``, ``warning``) goes before the line as
         ``label: ``, in ``style`` on a terminal."""
-        line = item if isinstance(item, Table) else (f"{label}: {item}" if label else item)
         if not on_terminal():
-            sys.stderr.write((line.text() if isinstance(line, Table) else line) + "\n")
+            text = item.text() if isinstance(item, Table) else f"{label}: {item}" if label else item
+            sys.stderr.write(text + "\n")
             return
         if self._rich is None:
             from rich.console import Console

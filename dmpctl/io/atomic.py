@@ -94,8 +94,9 @@ def _swap_in(stage: Path, out: Path) -> bool:
     A new ``out``: the staging directory is renamed to it. An existing one whose entries are all files (or
     links): the files to keep are hard-linked into the stage and the two directories are exchanged at once
     (Linux ``renameat2(RENAME_EXCHANGE)``, ext4, XFS, Btrfs, tmpfs). Besides being all-or-nothing, no file is
-    renamed over another: ext4 writes a file renamed over an old one out to disk at once (``auto_da_alloc``),
-    30-45 ms of a 40-hole ``generate`` run again into the same directory. Left file by file: nested
+    renamed over another: ext4 writes a file renamed over an old one out to disk at once (``auto_da_alloc``):
+    the 40 hole CSVs of a ``generate`` run again move in in 29 ms file by file, 2-3 ms exchanged (make bench,
+    ``move 40 rewritten hole CSVs``; on tmpfs 2.2 and 1.6 ms). Left file by file: nested
     directories (merged), a symlinked ``out`` (kept a link), an ``out`` owned by another user or group (kept
     theirs), systems without the call.
     """
