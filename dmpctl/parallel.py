@@ -38,6 +38,9 @@ BACKENDS = ("process", "ray")
 RETRIES = 3
 #: Object store of a private local Ray cluster [bytes]: results are a few kB, Ray's default is 30 % of RAM.
 RAY_LOCAL_OBJECT_STORE = 256 * 1024**2
+#: How long an interrupted pool may take to end its workers and its threads [s] before they are killed or
+#: left to the process's exit.
+STOP_WITHIN_S = 5.0
 
 OnResult = Callable[[int, Any], None]
 
@@ -155,6 +158,7 @@ def _pool_rounds(
     ctx = multiprocessing.get_context("spawn")
     for attempt in range(retries + 1):
         before = {p.pid for p in multiprocessing.active_children()}
+        threads_before = set(threading.enumerate())
         pool = ProcessPoolExecutor(
             min(workers, len(todo)),
             mp_context=ctx,
@@ -178,7 +182,7 @@ def _pool_rounds(
                     del todo[i]
                     on_result(i, result)
         except BaseException:
-            _stop_pool(pool, before)
+            _stop_pool(pool, before, threads_before)
             raise
         pool.shutdown(wait=True)
         if not broken:
@@ -190,17 +194,31 @@ def _pool_rounds(
     )
 
 
-def _stop_pool(pool: ProcessPoolExecutor, before: set[int]) -> None:
-    """Cancel what has not started and terminate this pool's workers (not other children of ours)."""
+def _stop_pool(pool: ProcessPoolExecutor, before: set[int], threads_before: set[threading.Thread]) -> None:
+    """Cancel what has not started, terminate this pool's workers (not other children of ours) and wait,
+    bounded, for the pool's own threads to end."""
     pool.shutdown(wait=False, cancel_futures=True)
     mine = [p for p in multiprocessing.active_children() if p.pid not in before]
     for p in mine:
         p.terminate()
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + STOP_WITHIN_S
     for p in mine:
         p.join(max(0.0, deadline - time.monotonic()))
         if p.is_alive():
             p.kill()
+    # The pool's manager thread ends once it sees its workers gone; it holds the last references to the
+    # pool's queues, whose semaphores are unlinked (and unregistered from multiprocessing's resource tracker)
+    # when they are collected. An interrupted command ends with os._exit (cli.main): a thread still half-way
+    # through that unlink then makes the tracker warn of a "leaked semaphore" on the user's terminal. So
+    # wait for the threads here, bounded (a thread stuck on a dead worker's pipe must not hold up Ctrl-C),
+    # and drop them last, on this thread.
+    threads = [t for t in threading.enumerate() if t not in threads_before and not t.daemon]
+    deadline = max(
+        deadline, time.monotonic() + 1.0
+    )  # workers that had to be killed leave the threads a second
+    for t in threads:
+        t.join(max(0.0, deadline - time.monotonic()))
+    del threads
 
 
 # ------------------------------------------------------------------------------------------------ Ray

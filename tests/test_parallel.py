@@ -48,3 +48,38 @@ def test_one_worker_runs_in_this_process_in_order():
     assert seen == [(0, 3), (1, 2), (2, 1)]
     with pytest.raises(ValueError, match="backend must be one of process, ray"):
         run_tasks(abs, [1], lambda i, r: None, backend="dask")
+
+
+def slow_square(x: int) -> int:
+    import time
+
+    time.sleep(0.2)
+    return x * x
+
+
+def _semaphores_to_unlink() -> list[str]:
+    """Names of the named semaphores this process still has to unlink at exit (multiprocessing's registry)."""
+    from multiprocessing import synchronize, util
+
+    return [
+        f._args[0]
+        for f in list(util._finalizer_registry.values())
+        if f._callback is synchronize.SemLock._cleanup
+    ]
+
+
+def test_an_interrupted_pool_is_gone_when_the_interrupt_propagates():
+    # An interrupted command ends with os._exit (cli.main). A pool thread still releasing the pool's queues
+    # at that moment leaves a semaphore unlinked but registered, and the resource tracker then warns of a
+    # "leaked semaphore" on the user's terminal (seen in a CI run): everything must be over when we return.
+    import threading
+
+    threads, semaphores = set(threading.enumerate()), set(_semaphores_to_unlink())
+
+    def stop(i: int, result: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_pool(slow_square, list(range(20)), stop, 2)
+    assert [t.name for t in threading.enumerate() if t not in threads and not t.daemon] == []
+    assert set(_semaphores_to_unlink()) <= semaphores
