@@ -127,3 +127,79 @@ def test_a_terminal_gets_rich():
     assert proc.returncode == 0
     assert proc.stdout.decode().strip() == "True"
     assert BOX & set(drawn)
+
+
+class FakeBar:
+    """The calls rich's Progress gets from DeferredProgress."""
+
+    def __init__(self) -> None:
+        self.tasks: dict[int, dict] = {}
+        self.running = False
+
+    def start(self) -> None:
+        self.running = True
+
+    def stop(self) -> None:
+        self.running = False
+
+    def add_task(self, description: str, total=None, completed=0, **fields) -> int:
+        self.tasks[len(self.tasks)] = {"description": description, "total": total, "completed": completed}
+        return len(self.tasks) - 1
+
+    def advance(self, task_id: int, advance: float = 1) -> None:
+        self.tasks[task_id]["completed"] += advance
+
+    def update(self, task_id: int, **fields) -> None:
+        self.tasks[task_id].update(fields)
+
+
+def test_short_work_draws_no_bar():
+    from dmpctl.progress import DeferredProgress
+
+    made = []
+    progress = DeferredProgress(lambda: made.append(FakeBar()) or made[-1], show_after=60.0)
+    task = progress.add_task("generate", total=40)
+    progress.advance(task, 40)
+    progress.close()
+    progress.show()  # a timer that fires after the work ended draws nothing either
+    assert made == []
+
+
+def test_a_deferred_bar_starts_where_the_work_is_and_follows_it():
+    from dmpctl.progress import DeferredProgress
+
+    bar = FakeBar()
+    progress = DeferredProgress(lambda: bar, show_after=60.0)
+    episodes = progress.add_task("sweep: episodes", total=8, completed=3)  # a resumed sweep
+    learn = progress.add_task("sweep: learn cells", total=2)
+    progress.advance(episodes)
+    progress.update(learn, completed=1)
+    progress.show()  # what the timer does after SHOW_AFTER_S
+    assert bar.running
+    assert bar.tasks == {
+        0: {"description": "sweep: episodes", "total": 8, "completed": 4},
+        1: {"description": "sweep: learn cells", "total": 2, "completed": 1},
+    }
+    progress.advance(episodes, 2)
+    late = progress.add_task("evaluate", total=5)
+    progress.advance(late)
+    assert bar.tasks[0]["completed"] == 6 and bar.tasks[2] == {
+        "description": "evaluate",
+        "total": 5,
+        "completed": 1,
+    }
+    progress.close()
+    assert not bar.running
+
+
+def test_the_deferred_bar_is_rich_s_bar(capsys, monkeypatch):
+    from dmpctl.progress import DeferredProgress, rich_bar
+
+    monkeypatch.setenv("FORCE_COLOR", "1")
+    progress = DeferredProgress(rich_bar, show_after=3600.0)
+    task = progress.add_task("fit", total=4)
+    progress.advance(task, 3)
+    progress.show()
+    progress.close()
+    err = capsys.readouterr().err
+    assert "fit" in err and "3/4" in err and "━" in err
