@@ -447,8 +447,11 @@ def _choose(path: Path, topics: dict, role: str, explicit: str | None, required:
     if empty:
         raise DataError(path, f"{role} topic {empty[0]!r} is empty (no messages)")
     if required:
+        alt = f" and no tool pose ({' or '.join(t for tier in ROLE_TYPES['pose'] for t in tier)})"
         raise DataError(
-            path, f"no {role} topic of type {' or '.join(accepted)} in the bag (topics: {listing})"
+            path,
+            f"no {role} topic of type {' or '.join(accepted)}{alt if role == 'joints' else ''} in the bag "
+            f"(topics: {listing})",
         )
     return None
 
@@ -510,16 +513,26 @@ def _read(path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str |
         topics = reader.topics
         chosen: dict[str, str | None] = {}
         skipped: list[str] = []
+        pose_error: DataError | None = None
         for role in ("wrench", "pose", "joints"):
-            optional = role != "joints" or chosen["pose"] is not None
+            optional = role != "joints" or chosen["pose"] is not None or pose_error is not None
+            if role == "joints" and chosen["pose"] is not None and explicit[role] is None:
+                js = sorted(n for n, i in topics.items() if i.msgtype == JOINT_STATE)
+                if js and all(topics[n].msgcount == 0 for n in js):
+                    # joint states advertised but never published (``ros2 bag record -a`` on a mocap PC)
+                    chosen[role] = None
+                    skipped.append(f"joints topic {js[0]!r} is empty (no messages): not read")
+                    continue
             try:
                 chosen[role] = _choose(path, topics, role, explicit[role], required=not optional)
             except DataError as err:
                 if role != "pose" or explicit[role] is not None:
                     raise
                 # the pose is optional: an ambiguous or empty one is left out, and said so
-                chosen[role] = None
+                chosen[role], pose_error = None, err
                 skipped.append(f"no pose read: {err.message}")
+        if chosen["joints"] is None and chosen["pose"] is None and pose_error is not None:
+            raise pose_error  # no joint states, so the pose was needed: its problem is the one to name
         if chosen["joints"] is None:
             skipped.append(f"no joint states: a task-space recording ({chosen['pose']})")
         if chosen["wrench"] is None:

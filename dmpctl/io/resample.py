@@ -205,6 +205,16 @@ def resample(
     if "pose" in streams:
         _finite(rec, "pose", rec.pose, rec.pose_t)  # type: ignore[arg-type]
 
+    for role, t in streams.items():
+        # a stream slower than max_gap everywhere is no recording to bridge: time in other units (RTDE
+        # timestamps in ms or ns read as s), which --allow-gaps would stretch to years of 100 Hz samples
+        step = float(np.median(np.diff(t)))
+        if step > max_gap_s:
+            raise DataError(
+                rec.source,
+                f"{rec.topics.get(role, role)}: median sample interval {step:g} s ({1 / step:.3g} Hz) is "
+                f"longer than max_gap {max_gap_s:g} s: times not in seconds? (else raise --max-gap)",
+            )
     lo = max(float(t[0]) for t in streams.values())
     hi = min(float(t[-1]) for t in streams.values())
     if hi - lo < 1.0 / rate_hz:

@@ -98,7 +98,7 @@ def read_rtde_csv(path: Path | str) -> Recording:
         raise DataError(path, f"cannot read: {err.strerror or err}") from err
     if b"\0" in raw[:4096]:
         raise DataError(path, "not a text CSV (binary RTDE recording? record without --binary)")
-    lines = raw.decode("utf-8", "replace").splitlines()
+    lines = raw.decode("utf-8-sig", "replace").splitlines()  # -sig: a BOM from Excel
     numbered = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip()]
     if not numbered:
         raise DataError(path, "empty file")
@@ -132,6 +132,15 @@ def read_rtde_csv(path: Path | str) -> Recording:
     if bad.any():
         r, k = map(int, np.argwhere(bad)[0])
         raise DataError(path, "non-finite value", row=rows[r][0], column=wanted[k])
+    big = np.abs(data[:, 1:7]) > 2 * np.pi  # UR joints turn at most ±2π: RTDE writes radians
+    if big.any():
+        r, k = map(int, np.argwhere(big)[0])
+        raise DataError(
+            path,
+            f"joint value {data[r, 1 + k]:g} exceeds 2*pi: looks like degrees, expected radians",
+            row=rows[r][0],
+            column=Q[k],
+        )
 
     stamp = data[:, 0]
     back = np.flatnonzero(np.diff(stamp) <= 0)

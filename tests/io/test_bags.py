@@ -568,3 +568,44 @@ def test_tf_prefixed_joint_names_map_and_extra_joints_are_ignored(tmp_path: Path
             bag.write_joint_state(DEFAULT_T0_NS + i * 8_000_000, both, np.zeros(12))
             bag.write_wrench(DEFAULT_T0_NS + i * 10_000_000, np.zeros(6))
     _expect(path2, "UR joint 'shoulder_pan_joint' missing")
+
+
+def _pose_only_bag(path: Path, pose_topics: tuple[str, ...], empty_joint_states: bool = False) -> Path:
+    """Motion capture as ``ros2 bag record -a`` writes it: PoseStamped topics, maybe an unused JointState."""
+    ts = default_typestore(False)
+    T = ts.types
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as wr:
+        if empty_joint_states:
+            wr.add_connection("/joint_states", bags.JOINT_STATE, typestore=ts)  # advertised, never published
+        conns = [wr.add_connection(t, bags.POSE_STAMPED, typestore=ts) for t in pose_topics]
+        for i in range(50):
+            ns = DEFAULT_T0_NS + i * 10_000_000
+            hdr = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), frame_id="base"
+            )
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=0.001 * i, y=0.2, z=0.3),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            )
+            msg = T[bags.POSE_STAMPED](header=hdr, pose=pose)
+            for conn in conns:
+                wr.write(conn, ns, ts.serialize_cdr(msg, bags.POSE_STAMPED))
+    return path
+
+
+def test_pose_only_bag_with_two_pose_topics_names_the_ambiguity(tmp_path: Path) -> None:
+    """Without joint states the pose is required: its ambiguity is the error, not "no joints topic"."""
+    path = _pose_only_bag(tmp_path / "two", ("/mocap/tool", "/mocap/hole"))
+    _expect(path, "several pose topics: /mocap/hole, /mocap/tool; choose one with --pose-topic")
+    assert read_recording(path, pose_topic="/mocap/tool").topics == {"pose": "/mocap/tool"}
+    err = _expect(_bag_with(tmp_path / "w", {"/wrench": bags.WRENCH_STAMPED}), "no joints topic")
+    assert "and no tool pose (geometry_msgs/msg/PoseStamped or geometry_msgs/msg/Pose)" in err.message
+
+
+def test_empty_joint_states_beside_a_pose_stream_is_a_task_space_recording(tmp_path: Path) -> None:
+    path = _pose_only_bag(tmp_path / "empty_js", ("/mocap/tool",), empty_joint_states=True)
+    rec = read_recording(path)
+    assert rec.q is None and rec.topics == {"pose": "/mocap/tool"}
+    np.testing.assert_allclose(rec.pose[:, 0], 0.001 * np.arange(50))
+    assert any("'/joint_states' is empty (no messages): not read" in n for n in rec.notes)
+    _expect(path, "'/joint_states' is empty", joint_topic="/joint_states")  # asked for: required

@@ -220,3 +220,15 @@ def test_fixtures_resample_to_the_generated_demo() -> None:
     with pytest.raises(DataError, match="gap of 0.26"):
         resample(gap)
     assert len(resample(gap, max_gap_s=0.27).t) == len(resample(gap, allow_gaps=True).t)
+
+
+@pytest.mark.parametrize("scale", [1e3, 1e9])
+def test_times_in_other_units_are_refused_even_with_allow_gaps(scale: float) -> None:
+    """RTDE timestamps in ms or ns read as seconds: every interval is a "gap", and bridging them would ask
+    for 2838 s (ms) or 2 TiB of grid (ns); the median interval tells, whatever --allow-gaps says."""
+    tj = np.arange(0, 2.0, 0.002)
+    q = np.ones((len(tj), 6)) + 0.1 * np.sin(tj)[:, None]
+    rec = _recording(tj * scale, q, tj * scale, np.zeros((len(tj), 6)))
+    with pytest.raises(DataError, match="median sample interval .* longer than max_gap .* not in seconds"):
+        resample(rec, allow_gaps=True)
+    assert resample(_recording(tj, q, tj, np.zeros((len(tj), 6)))).summary["gaps"] == []

@@ -152,3 +152,18 @@ def test_timestamps_must_increase_and_other_refusals(tmp_path: Path) -> None:
     with pytest.raises(DataError, match="non-finite") as info:
         read_rtde_csv(_write(tmp_path / "inf.csv", _columns(), data))
     assert (info.value.row, info.value.column) == (5, "actual_qd_1")
+
+
+def test_joints_in_degrees_are_refused_and_a_bom_is_read(tmp_path: Path) -> None:
+    header = ["timestamp", *(f"actual_q_{i}" for i in range(6))]
+    t = 100.0 + np.arange(50) * 0.008
+    q = np.column_stack([np.linspace(0.1, 0.5, 50) + k for k in range(6)]) * 0.5
+    deg = _write(tmp_path / "deg.csv", header, np.column_stack([t, np.degrees(q)]), sep=",")
+    with pytest.raises(DataError, match="exceeds 2\\*pi: looks like degrees") as info:
+        read_rtde_csv(deg)
+    assert info.value.row == 2 and info.value.column == "actual_q_1"  # q_0 starts at 2.9°, q_1 at 31.5°
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(
+        b"\xef\xbb\xbf" + _write(tmp_path / "rad.csv", header, np.column_stack([t, q]), ",").read_bytes()
+    )
+    np.testing.assert_array_equal(read_rtde_csv(bom).q, q)  # Excel's UTF-8 BOM before "timestamp"
