@@ -257,6 +257,11 @@ def _slow_fields(
     return stamp, frame, (), [np.asarray(vals, float)]
 
 
+def _foreign(names: Sequence[str]) -> bool:
+    """A JointState with none of the UR joints (a gripper's driver publishing on ``/joint_states`` too)."""
+    return not any(n.endswith(j) for n in names for j in UR_JOINTS)
+
+
 def _joint_permutation(path: Path, topic: str, names: Sequence[str], index: int) -> np.ndarray:
     """Indices that take a JointState's arrays (driver order) to chain order, by name.
 
@@ -295,6 +300,7 @@ def _decode(
     values = np.full((n, width), np.nan)
     vel = np.full((n, width), np.nan) if msgtype == JOINT_STATE else None
     frames: dict[int, str] = {}  # message index -> frame_id, for the first message of each layout group
+    foreign: dict[int, tuple[str, ...]] = {}  # JointStates without a UR joint: another publisher's
     done = np.zeros(n, bool)
 
     layout = None
@@ -302,6 +308,8 @@ def _decode(
         layout = _layout(raws[0], msgtype, cdr)
     if layout is not None and not _layout_agrees(layout, raws[0], msgtype, deserialize):
         layout = None
+    if layout is not None and msgtype == JOINT_STATE and _foreign(layout.names):
+        layout = None  # the first message is another publisher's (a gripper): no template, slow path
     if layout is not None and msgtype == JOINT_STATE:
         npos = layout.fields["position"][2]
         if npos != len(layout.names):
@@ -334,6 +342,9 @@ def _decode(
         except Exception as err:  # a message that matches neither the layout nor its type: corrupt bytes
             raise DataError(path, f"{topic}: message {i + 1} cannot be decoded, bag corrupt ({err})") from err
         stamp, frame, names, arrays = _slow_fields(msg, msgtype)
+        if msgtype == JOINT_STATE and _foreign(names):
+            foreign[int(i)] = names
+            continue
         if stamp is not None:
             stamps[i] = stamp
         if frame is not None:
@@ -354,6 +365,18 @@ def _decode(
     if msgtype in (POSE_STAMPED, POSE):
         values = values[:, [0, 1, 2, 6, 3, 4, 5]]  # geometry_msgs (x y z w) -> dmpctl (w x y z)
     notes = []
+    if foreign:
+        if len(foreign) == n:
+            _joint_permutation(path, topic, foreign[0], 0)  # raises: no message has the UR joints
+        keep = np.setdiff1d(np.arange(n), list(foreign))
+        stamps, values = stamps[keep], values[keep]
+        vel = None if vel is None else vel[keep]
+        receive_ns = [receive_ns[k] for k in keep]
+        names = sorted({nm for ns in foreign.values() for nm in ns})
+        notes.append(
+            f"{topic}: dropped {len(foreign)} JointState message(s) without UR joints "
+            f"({', '.join(names) or 'no names'}): another publisher on the topic"
+        )
     distinct = sorted(set(frames.values()))
     if len(distinct) > 1:
         notes.append(f"{topic}: frame_id changes within the topic ({', '.join(distinct)}); using the first")

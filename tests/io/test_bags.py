@@ -609,3 +609,27 @@ def test_empty_joint_states_beside_a_pose_stream_is_a_task_space_recording(tmp_p
     np.testing.assert_allclose(rec.pose[:, 0], 0.001 * np.arange(50))
     assert any("'/joint_states' is empty (no messages): not read" in n for n in rec.notes)
     _expect(path, "'/joint_states' is empty", joint_topic="/joint_states")  # asked for: required
+
+
+@pytest.mark.parametrize("storage", ["mcap", "ros1"])
+def test_a_grippers_joint_states_on_the_same_topic_are_dropped(tmp_path: Path, storage: str) -> None:
+    """Two publishers on /joint_states (the arm's driver and a gripper's, first message the gripper's):
+    the arm's messages are read exactly, the gripper's dropped with a note."""
+    tj, q, qd, tw, w = _arrays(60, 50)
+    path = tmp_path / ("two.bag" if storage == "ros1" else "two.mcap")
+    with DemoBagWriter(path, storage=storage) as bag:
+        for i, t in enumerate(tj):
+            ns = DEFAULT_T0_NS + int(round(t * 1e9))
+            if i % 3 == 0:
+                bag.write_joint_state(ns - 1000, ["finger_joint"], [0.4], [0.0], receive_ns=ns - 500)
+            bag.write_joint_state(ns, UR_JOINTS, q[i], qd[i])
+    rec = read_recording(path)
+    np.testing.assert_array_equal(rec.q, q)
+    np.testing.assert_array_equal(rec.qd, qd)
+    np.testing.assert_allclose(rec.joint_t, tj - tj[0], atol=1e-9)  # the dropped stamps count for nothing
+    assert any("dropped 20 JointState message(s) without UR joints (finger_joint)" in n for n in rec.notes)
+    only_gripper = tmp_path / ("g.bag" if storage == "ros1" else "g.mcap")
+    with DemoBagWriter(only_gripper, storage=storage) as bag:
+        for i in range(5):
+            bag.write_joint_state(DEFAULT_T0_NS + i * 10**7, ["finger_joint"], [0.4])
+    _expect(only_gripper, "UR joint 'shoulder_pan_joint' missing from JointState message 1")
