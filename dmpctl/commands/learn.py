@@ -32,7 +32,13 @@ Examples:
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option("--joint-topic", default=None, help="JointState topic (default: the only one in the bag).")
 @click.option("--wrench-topic", default=None, help="WrenchStamped or Robotiq ft_sensor topic.")
-@click.option("--pose-topic", default=None, help="PoseStamped/Pose topic for task-space demonstrations.")
+@click.option(
+    "--pose-topic", default=None,
+    help="Tool pose topic for task-space demonstrations (PoseStamped, TransformStamped, Odometry, ...).",
+)  # fmt: skip
+@click.option(
+    "--tf-child", default=None, metavar="FRAME", help="Read the tool pose from /tf: its child frame."
+)
 @click.option(
     "--wrench-frame", default=None,
     help="Frame the wrench is expressed in, overriding its frame_id: robotiq_ft_frame_id (the FT300), tool0, "
@@ -44,8 +50,8 @@ Examples:
 @robot_options
 @json_option
 @handle_errors
-def convert(inputs, out_dir, joint_topic, wrench_topic, pose_topic, wrench_frame, max_gap, allow_gaps, no_trim,
-            urdf, base_frame, tip_frame, tcp, as_json):  # fmt: skip
+def convert(inputs, out_dir, joint_topic, wrench_topic, pose_topic, tf_child, wrench_frame, max_gap, allow_gaps,
+            no_trim, urdf, base_frame, tip_frame, tcp, as_json):  # fmt: skip
     """Validate demonstrations, resample to 100 Hz and write one task-space CSV per input.
 
     INPUTS are demonstration CSVs, ROS 1 .bag files, ROS 2 bag directories, bare .mcap/.db3 files or UR RTDE
@@ -58,8 +64,8 @@ def convert(inputs, out_dir, joint_topic, wrench_topic, pose_topic, wrench_frame
     with progress_bar(as_json) as progress:
         rows = run(
             list(inputs), out_dir, robot, joint_topic=joint_topic, wrench_topic=wrench_topic,
-            pose_topic=pose_topic, max_gap_s=max_gap, allow_gaps=allow_gaps, trim=not no_trim,
-            wrench_frame=wrench_frame, progress=progress,
+            pose_topic=pose_topic, tf_child=tf_child, max_gap_s=max_gap, allow_gaps=allow_gaps,
+            trim=not no_trim, wrench_frame=wrench_frame, progress=progress,
         )  # fmt: skip
 
     def render(summary: dict[str, Any]) -> None:

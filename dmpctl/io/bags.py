@@ -8,13 +8,16 @@ with the Robotiq ``ft_sensor`` type registered) is always passed.
 
 Topics are found by message type, one topic per role:
 
-=========  ==========================================  =====================================
+=========  ==========================================  =========================================
 role       preferred (header stamp)                    fallback (no header: receive time)
-=========  ==========================================  =====================================
+=========  ==========================================  =========================================
 joints     ``sensor_msgs/msg/JointState``              —
 wrench     ``geometry_msgs/msg/WrenchStamped``         ``robotiq_ft_sensor/msg/ft_sensor``
-pose       ``geometry_msgs/msg/PoseStamped``           ``geometry_msgs/msg/Pose``
-=========  ==========================================  =====================================
+pose       ``geometry_msgs/msg/PoseStamped``,          ``geometry_msgs/msg/Pose``; then
+           ``TransformStamped`` (vicon_bridge),        ``tf2_msgs/msg/TFMessage`` (/tf, one
+           ``PoseWithCovarianceStamped``,              child frame: ``tf_child``, or the only
+           ``nav_msgs/msg/Odometry``                   one; not read beside joint states)
+=========  ==========================================  =========================================
 
 A stamped type is preferred over the headerless one (the FT300 ROS 1 node publishes the same reading as both
 ``robotiq_ft_wrench`` and ``robotiq_ft_sensor``); two candidates of the same kind (e.g. the UR driver's
@@ -54,13 +57,20 @@ if TYPE_CHECKING:  # rosbags is imported where a bag is read: 0.1 s that a CSV-o
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"  # vicon_bridge, one topic per tracked object
+POSE_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
 POSE = "geometry_msgs/msg/Pose"
+#: /tf: many child frames per topic, one of them the tool (``tf/tfMessage`` is the old ROS 1 name)
+TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+#: pose types with a std_msgs/Header, and whether a child_frame_id string follows the header
+STAMPED_POSES = {POSE_STAMPED: False, TRANSFORM_STAMPED: True, POSE_COV_STAMPED: False, ODOMETRY: True}
 
 #: Per role: tiers of accepted message types, most preferred first.
 ROLE_TYPES: dict[str, tuple[tuple[str, ...], ...]] = {
     "joints": ((JOINT_STATE,),),
     "wrench": ((WRENCH_STAMPED,), (FT_SENSOR_TYPE,)),
-    "pose": ((POSE_STAMPED,), (POSE,)),
+    "pose": (tuple(STAMPED_POSES), (POSE,), TF_TYPES),
 }
 
 
@@ -191,17 +201,21 @@ def _layout(raw: bytes, msgtype: str, cdr: bool) -> _Layout:
         for key in ("position", "velocity", "effort"):
             off, n = walk.f64_sequence()
             fields[key] = (off, "<f8", n)
-    elif msgtype in (WRENCH_STAMPED, POSE_STAMPED):
+    elif msgtype == WRENCH_STAMPED:
         sec, nsec, frame = walk.header()
-        n = 6 if msgtype == WRENCH_STAMPED else 7
-        fields["values"] = (walk.value(8, n), "<f8", n)
+        fields["values"] = (walk.value(8, 6), "<f8", 6)
+    elif msgtype in STAMPED_POSES:
+        sec, nsec, frame = walk.header()
+        if STAMPED_POSES[msgtype]:
+            walk.const_string()  # child_frame_id; Odometry's covariance and twist follow the pose, unread
+        fields["values"] = (walk.value(8, 7), "<f8", 7)  # Pose and Transform: x y z, then qx qy qz qw
     elif msgtype == POSE:
         fields["values"] = (walk.value(8, 7), "<f8", 7)
     elif msgtype == FT_SENSOR_TYPE:
         fields["values"] = (walk.value(4, 6), "<f4", 6)
     else:
         raise _NoLayout
-    if msgtype in (JOINT_STATE, WRENCH_STAMPED, POSE_STAMPED):
+    if msgtype in (JOINT_STATE, WRENCH_STAMPED, *STAMPED_POSES):
         fields["sec"] = (sec, sec_t, 1)
         fields["nsec"] = (nsec, "<u4", 1)
     cols = np.concatenate([np.arange(a, b) for a, b in walk.const] or [np.zeros(0, int)]).astype(np.intp)
@@ -246,8 +260,11 @@ def _slow_fields(
     if msgtype == WRENCH_STAMPED:
         w = msg.wrench
         vals = [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
-    elif msgtype in (POSE_STAMPED, POSE):
-        p = msg.pose if msgtype == POSE_STAMPED else msg
+    elif msgtype == TRANSFORM_STAMPED:
+        vals = _transform_values(msg.transform)
+    elif msgtype in (*STAMPED_POSES, POSE):
+        # Odometry and PoseWithCovarianceStamped wrap the pose in a PoseWithCovariance
+        p = msg if msgtype == POSE else msg.pose if msgtype == POSE_STAMPED else msg.pose.pose
         o = p.orientation
         vals = [p.position.x, p.position.y, p.position.z, o.x, o.y, o.z, o.w]
     elif msgtype == FT_SENSOR_TYPE:
@@ -255,6 +272,12 @@ def _slow_fields(
     else:  # pragma: no cover - roles only admit the types above
         raise AssertionError(msgtype)
     return stamp, frame, (), [np.asarray(vals, float)]
+
+
+def _transform_values(tr: object) -> list[float]:
+    """x y z qx qy qz qw of a geometry_msgs/Transform (the order of a Pose)."""
+    p, o = tr.translation, tr.rotation
+    return [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
 
 
 def _foreign(names: Sequence[str]) -> bool:
@@ -294,8 +317,8 @@ def _decode(
     deserialize: Callable[[bytes, str], object],
 ) -> _Stream:
     n = len(raws)
-    stamped = msgtype in (JOINT_STATE, WRENCH_STAMPED, POSE_STAMPED)
-    width = {JOINT_STATE: 6, WRENCH_STAMPED: 6, FT_SENSOR_TYPE: 6, POSE_STAMPED: 7, POSE: 7}[msgtype]
+    stamped = msgtype in (JOINT_STATE, WRENCH_STAMPED, *STAMPED_POSES)
+    width = 7 if msgtype in (*STAMPED_POSES, POSE) else 6
     stamps = np.zeros(n, np.int64)
     values = np.full((n, width), np.nan)
     vel = np.full((n, width), np.nan) if msgtype == JOINT_STATE else None
@@ -362,7 +385,7 @@ def _decode(
         else:
             values[i] = arrays[0]
 
-    if msgtype in (POSE_STAMPED, POSE):
+    if msgtype in (*STAMPED_POSES, POSE):
         values = values[:, [0, 1, 2, 6, 3, 4, 5]]  # geometry_msgs (x y z w) -> dmpctl (w x y z)
     notes = []
     if foreign:
@@ -388,6 +411,50 @@ def _decode(
     return _Stream(
         stamps if stamped else None, np.asarray(receive_ns, np.int64), values, frame_id, vel, notes
     )
+
+
+def _decode_tf(
+    path: Path,
+    topic: str,
+    msgtype: str,
+    raws: list[bytes],
+    receive_ns: list[int],
+    deserialize: Callable[[bytes, str], object],
+    child: str | None,
+) -> _Stream:
+    """The transforms to one child frame on a /tf topic as a pose stream, one sample per transform.
+
+    Every message is deserialised (a TFMessage has no fixed layout). ``child`` None: the topic must carry
+    exactly one child frame, else the error lists them. A leading "/" (old ROS 1 tf names) is ignored.
+    """
+    by_child: dict[str, list[tuple[int, int, list[float], str]]] = {}
+    for i, raw in enumerate(raws):
+        try:
+            msg = deserialize(raw, msgtype)
+        except Exception as err:
+            raise DataError(path, f"{topic}: message {i + 1} cannot be decoded, bag corrupt ({err})") from err
+        for tr in msg.transforms:
+            stamp = int(tr.header.stamp.sec) * 1_000_000_000 + int(tr.header.stamp.nanosec)
+            row = (stamp, receive_ns[i], _transform_values(tr.transform), tr.header.frame_id)
+            by_child.setdefault(tr.child_frame_id.lstrip("/"), []).append(row)
+    listing = ", ".join(sorted(by_child)) or "none"
+    notes = []
+    if child is None:
+        if len(by_child) != 1:
+            raise DataError(
+                path, f"{topic}: {len(by_child)} child frames ({listing}); choose the tool's with --tf-child"
+            )
+        child = next(iter(by_child))
+        notes.append(f"{topic}: tool pose from child frame {child!r}, the only one on the topic")
+    rows = by_child.get(child.lstrip("/"))
+    if rows is None:
+        raise DataError(path, f"{topic}: no transform to child frame {child!r} (child frames: {listing})")
+    parents = list(dict.fromkeys(r[3] for r in rows))
+    if len(parents) > 1:
+        notes.append(f"{topic}: parent frame of {child!r} changes ({', '.join(parents)}); using the first")
+    values = np.array([r[2] for r in rows], float)[:, [0, 1, 2, 6, 3, 4, 5]]  # (x y z w) -> (w x y z)
+    stamps = np.array([r[0] for r in rows], np.int64)
+    return _Stream(stamps, np.array([r[1] for r in rows], np.int64), values, parents[0], None, notes)
 
 
 def _layout_agrees(
@@ -422,7 +489,12 @@ def default_typestore(ros1: bool) -> Typestore:
     """The typestore used for bags without definitions: Noetic (ROS 1) or Humble (ROS 2) + Robotiq."""
     from rosbags.typesys import Stores, get_typestore
 
-    return register_robotiq(get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE))
+    store = register_robotiq(get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE))
+    if TF_TYPES[0] not in store.fielddefs:  # rosbags' Noetic store lacks tf2_msgs
+        from rosbags.typesys import get_types_from_msg
+
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_TYPES[0]))
+    return store
 
 
 def _check_path(path: Path) -> bool:
@@ -444,21 +516,34 @@ def _check_path(path: Path) -> bool:
     )
 
 
-def _choose(path: Path, topics: dict, role: str, explicit: str | None, required: bool) -> str | None:
-    accepted = [t for tier in ROLE_TYPES[role] for t in tier]
+def _either(types: list[str]) -> str:
+    return " or ".join(types) if len(types) < 3 else f"{', '.join(types[:-1])} or {types[-1]}"
+
+
+def _choose(
+    path: Path,
+    topics: dict,
+    role: str,
+    explicit: str | None,
+    required: bool,
+    tiers: tuple[tuple[str, ...], ...] | None = None,
+) -> str | None:
+    accepted = [t for tier in ROLE_TYPES[role] for t in tier]  # a named topic may be of any of them
     listing = ", ".join(f"{n} [{i.msgtype}]" for n, i in sorted(topics.items())) or "none"
+    tiers = ROLE_TYPES[role] if tiers is None else tiers
     if explicit is not None:
         if explicit not in topics:
             raise DataError(path, f"{role} topic {explicit!r} not in the bag (topics: {listing})")
         msgtype = topics[explicit].msgtype
         if msgtype not in accepted:
             raise DataError(
-                path, f"{role} topic {explicit!r} has type {msgtype}, expected {' or '.join(accepted)}"
+                path, f"{role} topic {explicit!r} has type {msgtype}, expected {_either(accepted)}"
             )
         return explicit
     empty: list[str] = []
-    for tier in ROLE_TYPES[role]:
-        candidates = sorted(n for n, i in topics.items() if i.msgtype in tier)
+    for tier in tiers:
+        # /tf_static holds fixed transforms (sensor mounts), never a moving tool
+        candidates = sorted(n for n, i in topics.items() if i.msgtype in tier and not n.endswith("tf_static"))
         full = [n for n in candidates if topics[n].msgcount > 0]
         empty += [n for n in candidates if topics[n].msgcount == 0]
         if len(full) > 1:
@@ -470,11 +555,11 @@ def _choose(path: Path, topics: dict, role: str, explicit: str | None, required:
     if empty:
         raise DataError(path, f"{role} topic {empty[0]!r} is empty (no messages)")
     if required:
-        alt = f" and no tool pose ({' or '.join(t for tier in ROLE_TYPES['pose'] for t in tier)})"
+        alt = f" and no tool pose ({_either([t for tier in ROLE_TYPES['pose'] for t in tier])})"
+        wanted = _either([t for tier in tiers for t in tier])
         raise DataError(
             path,
-            f"no {role} topic of type {' or '.join(accepted)}{alt if role == 'joints' else ''} in the bag "
-            f"(topics: {listing})",
+            f"no {role} topic of type {wanted}{alt if role == 'joints' else ''} in the bag (topics: {listing})",
         )
     return None
 
@@ -509,8 +594,11 @@ def read_recording(
     joint_topic: str | None = None,
     wrench_topic: str | None = None,
     pose_topic: str | None = None,
+    tf_child: str | None = None,
 ) -> Recording:
     """Read joints, wrench and (if present) pose of one demonstration from a bag.
+
+    ``tf_child`` names the tool's child frame on a /tf (TFMessage) topic, which it then reads as the pose.
 
     Raises :class:`DataError` (with the file) for an unreadable, truncated or corrupt bag, a missing or empty
     topic, an explicit topic of the wrong type, several candidate topics for a role, a JointState without one
@@ -520,25 +608,44 @@ def read_recording(
     ros1 = _check_path(path)
     fallback = default_typestore(ros1)
     try:
-        return _read(
-            path, ros1, fallback, {"joints": joint_topic, "wrench": wrench_topic, "pose": pose_topic}
-        )
+        explicit = {"joints": joint_topic, "wrench": wrench_topic, "pose": pose_topic}
+        return _read(path, ros1, fallback, explicit, tf_child)
     except DataError:
         raise
     except Exception as err:  # rosbags / sqlite / mcap / struct errors: the file is not a readable bag
         raise DataError(path, f"unreadable, truncated or corrupt bag ({type(err).__name__}: {err})") from err
 
 
-def _read(path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str | None]) -> Recording:
+def _pose_tiers(path: Path, topics: dict, explicit: dict[str, str | None], tf_child: str | None) -> tuple:
+    """Pose types to look for: /tf only when asked (``tf_child``) or when there are no joint states —
+    next to joints it is the robot's own kinematics (robot_state_publisher), nothing a convert needs."""
+    if tf_child is None:
+        has_joints = explicit["joints"] is not None or any(
+            i.msgtype == JOINT_STATE and i.msgcount > 0 for i in topics.values()
+        )
+        return ROLE_TYPES["pose"][:-1] if has_joints else ROLE_TYPES["pose"]
+    named = explicit["pose"]
+    if named is not None and named in topics and topics[named].msgtype not in TF_TYPES:
+        raise DataError(
+            path, f"--tf-child needs a {TF_TYPES[0]} pose topic; {named} is {topics[named].msgtype}"
+        )
+    return (TF_TYPES,)
+
+
+def _read(
+    path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str | None], tf_child: str | None
+) -> Recording:
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path], default_typestore=fallback) as reader:
         topics = reader.topics
+        pose_tiers = _pose_tiers(path, topics, explicit, tf_child)
         chosen: dict[str, str | None] = {}
         skipped: list[str] = []
         pose_error: DataError | None = None
         for role in ("wrench", "pose", "joints"):
             optional = role != "joints" or chosen["pose"] is not None or pose_error is not None
+            optional = optional and not (role == "pose" and tf_child is not None)  # a named frame is needed
             if role == "joints" and chosen["pose"] is not None and explicit[role] is None:
                 js = sorted(n for n, i in topics.items() if i.msgtype == JOINT_STATE)
                 if js and all(topics[n].msgcount == 0 for n in js):
@@ -547,9 +654,10 @@ def _read(path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str |
                     skipped.append(f"joints topic {js[0]!r} is empty (no messages): not read")
                     continue
             try:
-                chosen[role] = _choose(path, topics, role, explicit[role], required=not optional)
+                tiers = pose_tiers if role == "pose" else None
+                chosen[role] = _choose(path, topics, role, explicit[role], not optional, tiers)
             except DataError as err:
-                if role != "pose" or explicit[role] is not None:
+                if role != "pose" or explicit[role] is not None or tf_child is not None:
                     raise
                 # the pose is optional: an ambiguous or empty one is left out, and said so
                 chosen[role], pose_error = None, err
@@ -584,6 +692,11 @@ def _read(path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str |
             if not raws[topic]:
                 raise DataError(path, f"{role} topic {topic!r} is empty (no messages)")
             msgtype = topics[topic].msgtype
+            if msgtype in TF_TYPES:
+                streams[role] = _decode_tf(
+                    path, topic, msgtype, raws[topic], recv[topic], deserializer(topic), tf_child
+                )
+                continue
             streams[role] = _decode(
                 path, topic, msgtype, raws[topic], recv[topic], not ros1, deserializer(topic)
             )

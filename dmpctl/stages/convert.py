@@ -155,6 +155,7 @@ def convert(
     joint_topic: str | None = None,
     wrench_topic: str | None = None,
     pose_topic: str | None = None,
+    tf_child: str | None = None,
     max_gap_s: float = 0.05,
     allow_gaps: bool = False,
     trim: bool = True,
@@ -169,6 +170,7 @@ def convert(
             raise DataError(p, f"would overwrite the output of {stems[stem]} ({stem}.csv): rename one input")
         stems[stem] = Path(p)
     topics = {"joint_topic": joint_topic, "wrench_topic": wrench_topic, "pose_topic": pose_topic}
+    topics["tf_child"] = tf_child
     options = {"max_gap_s": max_gap_s, "allow_gaps": allow_gaps, "trim": trim}
     task = progress.add_task("convert", total=len(inputs)) if progress is not None else None
     rows = []

@@ -309,9 +309,16 @@ def test_explicit_topic_missing_or_wrong_type() -> None:
     assert "/joint_states [sensor_msgs/msg/JointState]" in str(err)  # lists what is there
     _expect(path, "has type geometry_msgs/msg/WrenchStamped, expected sensor_msgs/msg/JointState",
             joint_topic="/force_torque_sensor_broadcaster/wrench")  # fmt: skip
-    _expect(
-        path, "expected geometry_msgs/msg/PoseStamped or geometry_msgs/msg/Pose", pose_topic="/joint_states"
-    )
+    err = _expect(path, "has type sensor_msgs/msg/JointState, expected geometry_msgs/msg/PoseStamped, ",
+                  pose_topic="/joint_states")  # fmt: skip
+    for pose_type in (
+        bags.TRANSFORM_STAMPED,
+        bags.ODOMETRY,
+        bags.POSE_COV_STAMPED,
+        bags.POSE,
+        *bags.TF_TYPES,
+    ):
+        assert pose_type in err.message
 
 
 def _bag_with(path: Path, topics: dict[str, str], n: int = 10, skip: tuple[str, ...] = ()) -> Path:
@@ -599,7 +606,9 @@ def test_pose_only_bag_with_two_pose_topics_names_the_ambiguity(tmp_path: Path) 
     _expect(path, "several pose topics: /mocap/hole, /mocap/tool; choose one with --pose-topic")
     assert read_recording(path, pose_topic="/mocap/tool").topics == {"pose": "/mocap/tool"}
     err = _expect(_bag_with(tmp_path / "w", {"/wrench": bags.WRENCH_STAMPED}), "no joints topic")
-    assert "and no tool pose (geometry_msgs/msg/PoseStamped or geometry_msgs/msg/Pose)" in err.message
+    assert (
+        "and no tool pose (geometry_msgs/msg/PoseStamped, geometry_msgs/msg/TransformStamped, " in err.message
+    )
 
 
 def test_empty_joint_states_beside_a_pose_stream_is_a_task_space_recording(tmp_path: Path) -> None:
@@ -633,3 +642,102 @@ def test_a_grippers_joint_states_on_the_same_topic_are_dropped(tmp_path: Path, s
         for i in range(5):
             bag.write_joint_state(DEFAULT_T0_NS + i * 10**7, ["finger_joint"], [0.4])
     _expect(only_gripper, "UR joint 'shoulder_pan_joint' missing from JointState message 1")
+
+
+# --- motion-capture pose types ---------------------------------------------------------------------------
+
+
+def _mocap_msg(bag: DemoBagWriter, msgtype: str, ns: int, p: np.ndarray, child: str = "peg_tip") -> object:
+    """One tool pose ``p`` (x y z qw qx qy qz) as ``msgtype`` in frame "world", stamped ``ns``."""
+    T = bag._types
+    hdr = bag._header("/mocap", ns, "world")
+    quat = T["geometry_msgs/msg/Quaternion"](x=p[4], y=p[5], z=p[6], w=p[3])
+    pose = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](*p[:3]), orientation=quat)
+    cov = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.arange(36.0))
+    if msgtype == bags.POSE_COV_STAMPED:
+        return T[msgtype](header=hdr, pose=cov)
+    if msgtype == bags.ODOMETRY:
+        V = T["geometry_msgs/msg/Vector3"]
+        twist = T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=V(1, 2, 3), angular=V(4, 5, 6)), covariance=np.ones(36)
+        )
+        return T[msgtype](header=hdr, child_frame_id=child, pose=cov, twist=twist)
+    tr = T["geometry_msgs/msg/Transform"](translation=T["geometry_msgs/msg/Vector3"](*p[:3]), rotation=quat)
+    return T[bags.TRANSFORM_STAMPED](header=hdr, child_frame_id=child, transform=tr)
+
+
+def _random_poses(n: int, seed: int = 4) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    quat = rng.normal(size=(n, 4))
+    return np.hstack([rng.normal(size=(n, 3)), quat / np.linalg.norm(quat, axis=1, keepdims=True)])
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3", "ros1"])
+@pytest.mark.parametrize("msgtype", [bags.TRANSFORM_STAMPED, bags.ODOMETRY, bags.POSE_COV_STAMPED])
+def test_motion_capture_pose_types_are_read_as_the_tool_pose(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, storage: str, msgtype: str
+) -> None:
+    """vicon_bridge's TransformStamped, Odometry and PoseWithCovarianceStamped: a task-space recording
+    whose poses and header stamps come back exactly, by the fast path and by rosbags' deserialiser alike."""
+    t = np.arange(40) / 120.0
+    pose = _random_poses(len(t))
+    path = tmp_path / ("v.bag" if storage == "ros1" else "v")
+    with DemoBagWriter(path, storage=storage) as bag:
+        for i, ti in enumerate(t):
+            ns = DEFAULT_T0_NS + int(round(ti * 1e9))
+            bag._write("/vicon/peg/peg", msgtype, _mocap_msg(bag, msgtype, ns, pose[i]), ns + 2_000_000)
+    calls: list[int] = []
+    original = bags._slow_fields
+    with monkeypatch.context() as m:
+        m.setattr(bags, "_slow_fields", lambda *a: calls.append(1) or original(*a))
+        rec = read_recording(path)
+    assert len(calls) == 1  # the layout cross-check only: every message took the fast path
+    assert rec.q is None and rec.topics == {"pose": "/vicon/peg/peg"}
+    np.testing.assert_array_equal(rec.pose, pose)
+    np.testing.assert_allclose(rec.pose_t, t, rtol=0, atol=1e-9)  # header stamps, not the receive times
+    assert rec.pose_frame == "world" and rec.pose_time_source == "header"
+    with monkeypatch.context() as m:
+        m.setattr(bags, "_layout", lambda *a: (_ for _ in ()).throw(bags._NoLayout))
+        slow = read_recording(path)
+    np.testing.assert_array_equal(slow.pose, pose)
+    np.testing.assert_array_equal(slow.pose_t, rec.pose_t)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "ros1"])
+def test_tf_child_frame_is_the_tool_pose(tmp_path: Path, storage: str) -> None:
+    """/tf with several child frames: one-line error naming them; --tf-child picks one; a single child
+    frame is taken without asking; /tf_static is never a candidate; beside joint states /tf is not read."""
+    t = np.arange(30) / 100.0
+    tool, other = _random_poses(len(t), 1), _random_poses(len(t), 2)
+    tf = bags.TF_TYPES[0]
+
+    def write(name: str, children: tuple[str, ...], joints: bool = False) -> Path:
+        path = tmp_path / (f"{name}.bag" if storage == "ros1" else name)
+        with DemoBagWriter(path, storage=storage) as bag:
+            static = _mocap_msg(bag, bags.TRANSFORM_STAMPED, DEFAULT_T0_NS, other[0], "camera")
+            bag._write("/tf_static", tf, bag._types[tf](transforms=[static]), DEFAULT_T0_NS)
+            for i, ti in enumerate(t):
+                ns = DEFAULT_T0_NS + int(round(ti * 1e9))
+                poses = (tool[i], other[i])
+                trs = [
+                    _mocap_msg(bag, bags.TRANSFORM_STAMPED, ns, poses[k], c) for k, c in enumerate(children)
+                ]
+                bag._write("/tf", tf, bag._types[tf](transforms=trs), ns + 1_000_000)
+                if joints:
+                    bag.write_joint_state(ns, UR_JOINTS, np.full(6, ti))
+        return path
+
+    two = write("two", ("/peg_tip", "hole"))  # ROS 1 tf names may carry a leading slash
+    _expect(two, r"/tf: 2 child frames \(hole, peg_tip\); choose the tool's with --tf-child")
+    rec = read_recording(two, tf_child="peg_tip")
+    assert rec.q is None and rec.topics == {"pose": "/tf"} and rec.pose_frame == "world"
+    np.testing.assert_array_equal(rec.pose, tool)
+    np.testing.assert_allclose(rec.pose_t, t, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(read_recording(two, tf_child="hole").pose, other)
+    _expect(two, r"no transform to child frame 'camera' \(child frames: hole, peg_tip\)", tf_child="camera")
+    one = read_recording(write("one", ("peg_tip",)))
+    np.testing.assert_array_equal(one.pose, tool)
+    assert any("child frame 'peg_tip', the only one" in n for n in one.notes)
+    with_joints = write("joints", ("peg_tip",), joints=True)
+    assert read_recording(with_joints).topics == {"joints": "/joint_states"}
+    np.testing.assert_array_equal(read_recording(with_joints, tf_child="peg_tip").pose, tool)
