@@ -24,8 +24,9 @@ A stamped type is preferred over the headerless one (the FT300 ROS 1 node publis
 ``/wrench`` estimate next to ``/robotiq_ft_wrench``) are an error that lists them. A recording needs joints
 or a tool pose; a task-space recording (a pose stream, no JointState: motion capture, teleoperation) is read
 without joints, and otherwise the pose stream is optional (an ambiguous or empty one is left out, with a
-note). The wrench is optional too: a set-up without a force sensor records joints or poses alone, and the
-recording then has no wrench (said in its notes); ``--wrench-topic`` makes it required.
+note). The wrench is optional too: a set-up without a force sensor records joints or poses alone (or leaves an
+advertised wrench topic empty), and the recording then has no wrench (said in its notes); ``--wrench-topic``
+makes it required.
 
 Times are aligned on ``header.stamp``: the bag's log (receive) time includes transport latency and jitter.
 Receive time is used only for messages without a header, and the :class:`Recording` says so.
@@ -632,6 +633,12 @@ def _pose_tiers(path: Path, topics: dict, explicit: dict[str, str | None], tf_ch
     return (TF_TYPES,)
 
 
+def _only_empty(topics: dict, role: str) -> str | None:
+    """The first of ``role``'s candidate topics when there are some and none has a message."""
+    names = sorted(n for n, i in topics.items() if any(i.msgtype in tier for tier in ROLE_TYPES[role]))
+    return names[0] if names and all(topics[n].msgcount == 0 for n in names) else None
+
+
 def _read(
     path: Path, ros1: bool, fallback: Typestore, explicit: dict[str, str | None], tf_child: str | None
 ) -> Recording:
@@ -646,13 +653,13 @@ def _read(
         for role in ("wrench", "pose", "joints"):
             optional = role != "joints" or chosen["pose"] is not None or pose_error is not None
             optional = optional and not (role == "pose" and tf_child is not None)  # a named frame is needed
-            if role == "joints" and chosen["pose"] is not None and explicit[role] is None:
-                js = sorted(n for n, i in topics.items() if i.msgtype == JOINT_STATE)
-                if js and all(topics[n].msgcount == 0 for n in js):
-                    # joint states advertised but never published (``ros2 bag record -a`` on a mocap PC)
-                    chosen[role] = None
-                    skipped.append(f"joints topic {js[0]!r} is empty (no messages): not read")
-                    continue
+            empty = _only_empty(topics, role) if explicit[role] is None else None
+            if empty is not None and (role == "wrench" or (role == "joints" and chosen["pose"] is not None)):
+                # advertised, never published (``ros2 bag record -a`` on a PC without that sensor or driver)
+                chosen[role] = None
+                left_out = "no force columns" if role == "wrench" else "not read"
+                skipped.append(f"{role} topic {empty!r} is empty (no messages): {left_out}")
+                continue
             try:
                 tiers = pose_tiers if role == "pose" else None
                 chosen[role] = _choose(path, topics, role, explicit[role], not optional, tiers)
@@ -666,7 +673,7 @@ def _read(
             raise pose_error  # no joint states, so the pose was needed: its problem is the one to name
         if chosen["joints"] is None:
             skipped.append(f"no joint states: a task-space recording ({chosen['pose']})")
-        if chosen["wrench"] is None:
+        if chosen["wrench"] is None and _only_empty(topics, "wrench") is None:
             skipped.append("no wrench topic: recorded without a force sensor, so no force columns")
         used = {role: t for role, t in chosen.items() if t is not None}
         conns = [c for t in used.values() for c in topics[t].connections]

@@ -367,9 +367,17 @@ def test_no_candidate_several_candidates_and_empty_topics(tmp_path: Path) -> Non
     assert "/robotiq_ft_wrench" in str(err) and "/wrench" in str(err)
     rec = read_recording(two, wrench_topic="/wrench")  # an explicit choice resolves it
     assert rec.topics["wrench"] == "/wrench"
+    # advertised but never published (``ros2 bag record -a`` with the FT driver up and no sensor): no force
     empty = _bag_with(tmp_path / "c", {"/joint_states": js, "/wrench": ws}, skip=("/wrench",))
-    _expect(empty, "'/wrench' is empty")
-    _expect(empty, "'/wrench' is empty", wrench_topic="/wrench")
+    rec = read_recording(empty)
+    assert rec.wrench is None and rec.topics == {"joints": "/joint_states"}
+    np.testing.assert_array_equal(rec.q[:, 0], np.arange(10.0))
+    assert "wrench topic '/wrench' is empty (no messages): no force columns" in rec.notes
+    assert not any("without a force sensor" in n for n in rec.notes)  # one note, not two
+    _expect(empty, "'/wrench' is empty", wrench_topic="/wrench")  # asked for: required
+    posed = _pose_only_bag(tmp_path / "pw", ("/mocap/tool",), empty_wrench=True)
+    rec = read_recording(posed)
+    assert rec.wrench is None and rec.topics == {"pose": "/mocap/tool"} and len(rec.pose) == 50
     # an empty candidate next to a full one is not ambiguous
     both = _bag_with(tmp_path / "d", {"/joint_states": js, "/wrench": ws, "/w2": ws}, skip=("/w2",))
     assert read_recording(both).topics["wrench"] == "/wrench"
@@ -577,13 +585,17 @@ def test_tf_prefixed_joint_names_map_and_extra_joints_are_ignored(tmp_path: Path
     _expect(path2, "UR joint 'shoulder_pan_joint' missing")
 
 
-def _pose_only_bag(path: Path, pose_topics: tuple[str, ...], empty_joint_states: bool = False) -> Path:
+def _pose_only_bag(
+    path: Path, pose_topics: tuple[str, ...], empty_joint_states: bool = False, empty_wrench: bool = False
+) -> Path:
     """Motion capture as ``ros2 bag record -a`` writes it: PoseStamped topics, maybe an unused JointState."""
     ts = default_typestore(False)
     T = ts.types
     with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as wr:
         if empty_joint_states:
             wr.add_connection("/joint_states", bags.JOINT_STATE, typestore=ts)  # advertised, never published
+        if empty_wrench:
+            wr.add_connection("/wrench", bags.WRENCH_STAMPED, typestore=ts)
         conns = [wr.add_connection(t, bags.POSE_STAMPED, typestore=ts) for t in pose_topics]
         for i in range(50):
             ns = DEFAULT_T0_NS + i * 10_000_000
