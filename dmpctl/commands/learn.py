@@ -85,6 +85,8 @@ def convert(inputs, out_dir, joint_topic, wrench_topic, pose_topic, tf_child, wr
         for r in summary["inputs"]:
             for note in r.get("notes", []):
                 console.print(f"{Path(r['input']).name}: {note}", label="note")
+            for warning in r.get("warnings", []):
+                console.print(f"{Path(r['input']).name}: {warning}", label="warning")
 
     print_summary({"out": str(out_dir), "inputs": rows}, as_json, render)
 

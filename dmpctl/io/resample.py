@@ -130,6 +130,15 @@ def _pose_moves(pose: np.ndarray, tol_m: float, tol_rad: float) -> tuple[np.ndar
     return away(0), away(-1)
 
 
+def is_still(
+    q: np.ndarray | None, pose: np.ndarray | None, tol_rad: float = IDLE_TOL_RAD, tol_m: float = IDLE_TOL_M
+) -> bool:
+    """Nothing moves: every joint (without joints: the tool pose) stays within the idle tolerances of its
+    first and its last sample, as idle trimming sees it — noise only, nothing to learn."""
+    moves = _joint_moves(q, tol_rad) if q is not None else _pose_moves(pose, tol_m, tol_rad)  # type: ignore[arg-type]
+    return not (moves[0].any() or moves[1].any())
+
+
 def _motion_span(t: np.ndarray, from_start: np.ndarray, from_end: np.ndarray) -> tuple[float, float] | None:
     """(first, last) sample time of the motion: away from the start rest pose / from the end rest pose."""
     if not from_start.any() and not from_end.any():
@@ -231,15 +240,16 @@ def resample(
             f"max_gap {max_gap_s:g} s; use --allow-gaps or a larger --max-gap",
         )
 
+    # joints decide when they exist; a task-space recording is trimmed on its pose
+    t_m = rec.joint_t if "joints" in streams else rec.pose_t
+    inside = (t_m >= lo) & (t_m <= hi)  # type: ignore[operator]
+    if "joints" in streams:
+        moves = _joint_moves(rec.q[inside], idle_tol_rad)  # type: ignore[index]
+    else:
+        moves = _pose_moves(np.asarray(rec.pose)[inside], idle_tol_m, idle_tol_rad)
+    still = not (moves[0].any() or moves[1].any())
     keep_lo, keep_hi, motion = lo, hi, None
     if trim:
-        # joints decide when they exist; a task-space recording is trimmed on its pose
-        t_m = rec.joint_t if "joints" in streams else rec.pose_t
-        inside = (t_m >= lo) & (t_m <= hi)  # type: ignore[operator]
-        if "joints" in streams:
-            moves = _joint_moves(rec.q[inside], idle_tol_rad)  # type: ignore[index]
-        else:
-            moves = _pose_moves(np.asarray(rec.pose)[inside], idle_tol_m, idle_tol_rad)
         motion = _motion_span(t_m[inside], *moves)  # type: ignore[index]
         if "wrench" in streams:
             motion = _widen_by_contact(motion, rec.wrench_t, rec.wrench, lo, hi, idle_tol_n)  # type: ignore[arg-type]
@@ -282,6 +292,7 @@ def resample(
         "trimmed_start_s": float(keep_lo - lo),
         "trimmed_end_s": float(hi - keep_hi),
         "motion_found": motion is not None if trim else None,
+        "still": still,  # no joint (or pose) ever leaves the idle tolerances
         "idle_tol_rad": float(idle_tol_rad),
         "idle_tol_m": float(idle_tol_m),
         "trim_margin_s": float(trim_margin_s),

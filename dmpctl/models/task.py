@@ -240,7 +240,27 @@ def load_kinematic_demos(inputs: list[Path], robot) -> list:
             without.path, f"has no force columns (fx, fy, fz) but {with_force[0].path} has: record all "
             "demonstrations with the force sensor or none",
         )  # fmt: skip
+    _refuse_all_still(demos, list(robot.joint_names))
     return demos
+
+
+def _refuse_all_still(demos: list, joints: list[str]) -> None:
+    """Demonstrations in which nothing moves (a recording started and stopped at rest) teach no motion."""
+    from dmpctl.io.resample import IDLE_TOL_M, IDLE_TOL_RAD, is_still
+
+    def still(d) -> bool:
+        q = d.values(joints) if d.has(joints) else None
+        return is_still(q, None if q is not None else d.values(POSITION + QUAT))
+
+    if demos and all(map(still, demos)):
+        names = ", ".join(str(d.path) for d in demos[:4]) + (
+            f" and {len(demos) - 4} more" if len(demos) > 4 else ""
+        )
+        raise DataError(
+            demos[0].path,
+            f"nothing moves in any demonstration ({names}): every joint (or the tool, without joints) stays "
+            f"within {IDLE_TOL_RAD:g} rad ({IDLE_TOL_M * 1e3:g} mm) of its rest; nothing to learn",
+        )
 
 
 # --------------------------------------------------------------------------------------- the model

@@ -128,6 +128,13 @@ def convert_one(
     if n < 10:
         raise DataError(path, f"only {n} samples at {RATE_HZ:g} Hz after trimming: too short")
     s = res.summary
+    warnings = []
+    if s["still"]:
+        tol = f"{s['idle_tol_rad']:g} rad" if res.q is not None else f"{s['idle_tol_m'] * 1e3:g} mm"
+        warnings.append(
+            f"nothing moves: no {'joint' if res.q is not None else 'tool pose'} leaves its rest by more than "
+            f"{tol} in {float(res.t[-1]):.2f} s; fit refuses demonstrations that are all still"
+        )
     row = {
         "input": str(path),
         "kind": kind,
@@ -143,6 +150,7 @@ def convert_one(
         "wrench_frame": res.wrench_frame,
         "time_sources": s.get("time_sources"),
         "notes": list(dict.fromkeys([*rec.notes, *s.get("notes", [])])),  # resample repeats the reader's
+        "warnings": warnings,
     }
     return csv_bytes(list(cols), list(cols.values()), "taskspace"), row
 

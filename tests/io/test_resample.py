@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from dmpctl.errors import DataError
 from dmpctl.io.bags import Recording, read_recording
-from dmpctl.io.resample import IDLE_TOL_RAD, TRIM_MARGIN_S, continuous_quaternions, resample
+from dmpctl.io.resample import IDLE_TOL_M, IDLE_TOL_RAD, TRIM_MARGIN_S, continuous_quaternions, resample
 from dmpctl.scenario import UR_JOINTS
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "bags"
@@ -232,3 +233,25 @@ def test_times_in_other_units_are_refused_even_with_allow_gaps(scale: float) -> 
     with pytest.raises(DataError, match="median sample interval .* longer than max_gap .* not in seconds"):
         resample(rec, allow_gaps=True)
     assert resample(_recording(tj, q, tj, np.zeros((len(tj), 6)))).summary["gaps"] == []
+
+
+def test_a_still_recording_is_flagged_and_a_slight_motion_is_not() -> None:
+    """Joints at rest with encoder-like noise (and a 1.5 N wrench wobble): still, whatever the trimming; the
+    same rest with one joint moving 3 idle tolerances is not; a pose-only recording is judged on its pose."""
+    rng = np.random.default_rng(8)
+    tj = np.arange(0, 3.0, 1 / 125)
+    tw = np.arange(0, 3.0, 0.01)
+    rest = np.tile(np.linspace(-1.0, 1.0, 6), (len(tj), 1)) + rng.normal(0, IDLE_TOL_RAD / 10, (len(tj), 6))
+    w = rng.normal(0, 0.5, (len(tw), 6))
+    for trim in (True, False):
+        res = resample(_recording(tj, rest, tw, w), trim=trim)
+        assert res.summary["still"] is True and res.t[-1] > 2.9  # converted whole: nothing to trim away
+    moved = rest.copy()
+    moved[:, 2] += 3 * IDLE_TOL_RAD * np.clip(tj - 1.0, 0, 1)
+    assert resample(_recording(tj, moved, tw, w)).summary["still"] is False
+    pose = np.tile([0.1, -0.4, 0.2, 1.0, 0.0, 0.0, 0.0], (len(tj), 1))
+    pose[:, :3] += rng.normal(0, IDLE_TOL_M / 10, (len(tj), 3))
+    kw = dict(joint_t=None, q=None, pose_t=tj, pose=pose, wrench_t=None, wrench=None, topics={"pose": "/p"})
+    assert resample(dataclasses.replace(_recording(tj, rest, tw, w), **kw)).summary["still"] is True
+    pose[:, 1] += 0.01 * np.clip(tj - 1.0, 0, 1)  # 1 cm along y
+    assert resample(dataclasses.replace(_recording(tj, rest, tw, w), **kw)).summary["still"] is False

@@ -9,6 +9,7 @@ import pandas as pd
 from click.testing import CliRunner
 
 from dmpctl.cli import cli
+from dmpctl.io.bags import read_recording
 from dmpctl.io.bagwrite import DemoBagWriter
 from dmpctl.io.schema import read_json
 from dmpctl.io.tables import read_table
@@ -131,3 +132,34 @@ def test_wrench_frames_are_rotated_into_the_base_frame(tmp_path):
     assert r.exit_code == 1 and "wrench frame 'mystery'" in r.stderr and "--wrench-frame" in r.stderr
     r = invoke("convert", BAGS / "demo_mcap", "--out", tmp_path / "b", "--wrench-frame", "base")
     assert r.exit_code == 0, r.stderr
+
+
+def test_still_recordings_convert_with_a_warning_and_fit_refuses_only_still_demos(tmp_path):
+    """A recording in which nothing moves converts (one warning line); fit refuses when every
+    demonstration is still, naming them, and fits when one of them moves."""
+    rng = np.random.default_rng(2)
+    q0 = read_recording(BAGS / "demo_mcap").q[0]  # resting where the fixture's demonstration starts
+    t = np.arange(0, 3.0, 1 / 125)
+    bags = []
+    for k in range(2):
+        path = tmp_path / f"still{k}.mcap"
+        with DemoBagWriter(path) as bag:
+            for ti in t:
+                ns = 10**18 + int(round(ti * 1e9))
+                bag.write_joint_state(ns, UR_JOINTS, q0 + rng.normal(0, 2e-5, 6))
+                bag.write_wrench(ns, rng.normal(0, 0.3, 6))
+        bags.append(path)
+    r = invoke("convert", *bags, "--out", tmp_path / "task")
+    assert r.exit_code == 0, r.output
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warnings) == 2 and all("nothing moves" in w for w in warnings), r.stderr
+    still = [tmp_path / "task" / f"still{k}.csv" for k in range(2)]
+    r = invoke("fit", *still, "--out", tmp_path / "m.json", "--space", "task", "--no-plots")
+    lines = r.stderr.strip().splitlines()
+    assert r.exit_code == 1 and len(lines) == 1 and "nothing moves in any demonstration" in lines[0], r.stderr
+    assert all(str(p) in lines[0] for p in still) and not (tmp_path / "m.json").exists()
+    r = invoke("convert", BAGS / "demo_mcap", "--out", tmp_path / "moving")
+    assert r.exit_code == 0 and "warning" not in r.stderr
+    moving = tmp_path / "moving" / "demo_mcap.csv"
+    r = invoke("fit", still[0], moving, "--out", tmp_path / "m.json", "--space", "task", "--no-plots")
+    assert r.exit_code == 0, r.stderr  # one still demonstration among moving ones is no refusal
