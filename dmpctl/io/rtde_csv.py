@@ -26,7 +26,9 @@ So ``wrench_frame`` is ``"base"`` (the robot's DH base, not URDF ``base_link``).
 estimated from joint currents, not measured by the FT300 (DESIGN.md §4; UR forum thread 4481).
 
 A last line cut short (a recording stopped with Ctrl-C) is dropped with a note; a short or non-numeric line
-anywhere else is a :class:`DataError` with its line number and column.
+anywhere else is a :class:`DataError` with its line number and column. A row repeating the previous one
+exactly (same timestamp, same fields: one controller cycle logged twice) is dropped with a note; a repeated
+timestamp with other values is an error.
 """
 
 from __future__ import annotations
@@ -89,6 +91,22 @@ def _parse_slow(
     return data
 
 
+def _drop_repeated_rows(
+    path: Path, data: np.ndarray, rows: list[tuple[int, str]], comma: bool, notes: list[str]
+) -> tuple[np.ndarray, list[tuple[int, str]]]:
+    """Drop rows that repeat the previous one field for field (a logger that polled the same controller
+    cycle twice), as bags drop repeated messages; a repeated timestamp with other values is left to fail."""
+    same = np.flatnonzero(np.diff(data[:, 0]) == 0) + 1
+    dup = [int(r) for r in same if _split(rows[r][1], comma) == _split(rows[r - 1][1], comma)]
+    if not dup:
+        return data, rows
+    notes.append(
+        f"dropped {len(dup)} row(s) repeating the previous row exactly (first: line {rows[dup[0]][0]})"
+    )
+    keep = np.setdiff1d(np.arange(len(rows)), dup)
+    return data[keep], [rows[k] for k in keep]
+
+
 def read_rtde_csv(path: Path | str) -> Recording:
     """Read joints, joint velocities, TCP wrench (base frame) and TCP pose from an RTDE CSV recording."""
     path = Path(path)
@@ -142,11 +160,17 @@ def read_rtde_csv(path: Path | str) -> Recording:
             column=Q[k],
         )
 
+    data, rows = _drop_repeated_rows(path, data, rows, comma, notes)
+    if len(rows) < 2:
+        raise DataError(path, f"only {len(rows)} distinct data row(s)")
     stamp = data[:, 0]
     back = np.flatnonzero(np.diff(stamp) <= 0)
     if len(back):
         r = int(back[0]) + 1
-        raise DataError(path, f"timestamp does not increase ({stamp[r - 1]} -> {stamp[r]})", row=rows[r][0])
+        other = "; the rows differ" if stamp[r] == stamp[r - 1] else ""  # an exact repeat was dropped above
+        raise DataError(
+            path, f"timestamp does not increase ({stamp[r - 1]} -> {stamp[r]}{other})", row=rows[r][0]
+        )
     t0 = stamp[0]
     t = stamp - t0
     q = data[:, 1:7]

@@ -154,6 +154,26 @@ def test_timestamps_must_increase_and_other_refusals(tmp_path: Path) -> None:
     assert (info.value.row, info.value.column) == (5, "actual_qd_1")
 
 
+def test_exact_repeated_rows_are_dropped_but_a_repeated_timestamp_with_other_values_is_not(
+    tmp_path: Path,
+) -> None:
+    """A logger that polled one controller cycle twice writes the same row twice: dropped, with a note."""
+    data = _data()
+    twice = np.insert(data, [10, 30, 30], data[[9, 29, 29]], axis=0)  # row 9 twice, row 29 three times
+    for sep in (" ", ","):
+        rec = read_rtde_csv(_write(tmp_path / "dup.csv", _columns(), twice, sep=sep))
+        np.testing.assert_array_equal(rec.q, data[:, 2:8])
+        np.testing.assert_allclose(rec.joint_t, data[:, 0] - 100.0, atol=1e-12)
+        assert "dropped 3 row(s) repeating the previous row exactly (first: line 12)" in rec.notes
+    other = twice.copy()
+    other[31, 5] += 1e-9  # the first repeat of row 29 differs in one joint (line 33)
+    with pytest.raises(DataError, match=r"timestamp does not increase \(.*; the rows differ\)") as info:
+        read_rtde_csv(_write(tmp_path / "other.csv", _columns(), other))
+    assert info.value.row == 33
+    with pytest.raises(DataError, match="only 1 distinct data row"):
+        read_rtde_csv(_write(tmp_path / "one.csv", _columns(), data[[0, 0, 0]]))
+
+
 def test_joints_in_degrees_are_refused_and_a_bom_is_read(tmp_path: Path) -> None:
     header = ["timestamp", *(f"actual_q_{i}" for i in range(6))]
     t = 100.0 + np.arange(50) * 0.008
