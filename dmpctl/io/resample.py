@@ -227,6 +227,13 @@ def resample(
     lo = max(float(t[0]) for t in streams.values())
     hi = min(float(t[-1]) for t in streams.values())
     if hi - lo < 1.0 / rate_hz:
+        for role, t in streams.items():
+            if t[-1] - t[0] < 1.0 / rate_hz:  # not one grid step long by itself: overlap is not the problem
+                raise DataError(
+                    rec.source,
+                    f"too short: {rec.topics.get(role, role)} lasts {t[-1] - t[0]:.3f} s ({len(t)} samples), "
+                    f"less than one {rate_hz:g} Hz step",
+                )
         spans = ", ".join(f"{r} {t[0]:.3f}-{t[-1]:.3f} s" for r, t in streams.items())
         raise DataError(rec.source, f"the streams do not overlap in time ({spans})")
 

@@ -126,7 +126,7 @@ def convert_one(
         raise DataError(path, f"{exc}; name it with --wrench-frame") from None
     n = len(res.t)
     if n < 10:
-        raise DataError(path, f"only {n} samples at {RATE_HZ:g} Hz after trimming: too short")
+        raise DataError(path, f"too short: {n} samples at {RATE_HZ:g} Hz ({res.t[-1]:.2f} s) after trimming")
     s = res.summary
     warnings = []
     if s["still"]:

@@ -753,3 +753,15 @@ def test_tf_child_frame_is_the_tool_pose(tmp_path: Path, storage: str) -> None:
     with_joints = write("joints", ("peg_tip",), joints=True)
     assert read_recording(with_joints).topics == {"joints": "/joint_states"}
     np.testing.assert_array_equal(read_recording(with_joints, tf_child="peg_tip").pose, tool)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "ros1"])
+def test_a_bag_of_two_messages_is_too_short_not_non_overlapping(tmp_path: Path, storage: str) -> None:
+    """Two joint states 8 ms apart (a recorder stopped at once): the error says how long it lasted."""
+    path = tmp_path / ("two.bag" if storage == "ros1" else "two.mcap")
+    with DemoBagWriter(path, storage=storage) as bag:
+        for i in range(2):
+            bag.write_joint_state(DEFAULT_T0_NS + i * 8_000_000, UR_JOINTS, np.full(6, 0.1 * i))
+    with pytest.raises(DataError, match=r"too short: /joint_states lasts 0\.008 s \(2 samples\)") as info:
+        resample(read_recording(path))
+    assert "overlap" not in str(info.value) and "\n" not in str(info.value)

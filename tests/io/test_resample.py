@@ -198,6 +198,9 @@ def test_bad_recordings() -> None:
     tw = np.arange(2.0, 3.0, 0.01)
     with pytest.raises(DataError, match="do not overlap"):
         resample(_recording(tj, smooth_q(tj), tw, np.zeros((len(tw), 6))))
+    # two wrench samples inside the joints' span: the wrench is too short, overlap is not the problem
+    with pytest.raises(DataError, match=r"too short: /wrench lasts 0\.008 s \(2 samples\)"):
+        resample(_recording(tj, smooth_q(tj), tj[[5, 6]], np.zeros((2, 6))))
     q = smooth_q(tj)
     q[10, 2] = np.nan
     with pytest.raises(DataError, match=r"/joint_states: non-finite value at t=0\.080 s"):
