@@ -258,3 +258,26 @@ def test_a_still_recording_is_flagged_and_a_slight_motion_is_not() -> None:
     assert resample(dataclasses.replace(_recording(tj, rest, tw, w), **kw)).summary["still"] is True
     pose[:, 1] += 0.01 * np.clip(tj - 1.0, 0, 1)  # 1 cm along y
     assert resample(dataclasses.replace(_recording(tj, rest, tw, w), **kw)).summary["still"] is False
+
+
+def test_a_clock_jump_bridged_by_allow_gaps_is_refused_beyond_the_longest_demonstration() -> None:
+    """A 125 Hz recording whose clock jumps forward mid-motion: --allow-gaps would fill the jump with 100 Hz
+    samples (1e6 s: 1e8 rows, 4.5 GB an array). Past MAX_DURATION_S it is one line naming the gap; below it
+    (a 600 s jump) it is bridged as before. The 2 h jump here would have allocated 35 MB on the old code."""
+    from dmpctl.io.resample import MAX_DURATION_S
+
+    tj = np.arange(0, 4.0, 1 / 125)
+    tw = np.arange(0, 4.0, 0.01)
+    for jump, refused in ((2 * 3600.0, True), (600.0, False)):
+        tjj, tww = tj + jump * (tj >= 2.0), tw + jump * (tw >= 2.0)
+        rec = _recording(tjj, smooth_q(tj), tww, np.zeros((len(tw), 6)))
+        for trim in (True, False):
+            if not refused:
+                res = resample(rec, allow_gaps=True, trim=trim)
+                assert res.t[-1] > jump and len(res.summary["gaps"]) == 2
+                continue
+            with pytest.raises(
+                DataError, match=r"gap of 7200\.0\d\d s at t=1\.99\d s, so the recording would last 2\.0 h"
+            ) as info:
+                resample(rec, allow_gaps=True, trim=trim)
+            assert f"longer than the {MAX_DURATION_S / 3600:g} h" in str(info.value)
