@@ -22,6 +22,9 @@ from dmpctl.stages.taskspace import task_table
 
 QUAT = ("qw", "qx", "qy", "qz")
 WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
+#: Longest demonstration [s]. Longer spans are timestamps in another unit (ns, ms): resampled at 100 Hz, a
+#: 5 s demonstration stamped in ns would need a grid of 5e11 samples.
+MAX_DEMO_SECONDS = 3600.0
 
 
 @dataclass
@@ -47,6 +50,24 @@ def is_uniform(t: np.ndarray, rate_hz: float = RATE_HZ) -> bool:
     return abs(t[0]) < 1e-9 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-6)
 
 
+def check_seconds(path: Path, t: np.ndarray) -> None:
+    """Refuse a time column that cannot be seconds of one demonstration (it spans more than an hour)."""
+    span = float(t[-1] - t[0])
+    if span > MAX_DEMO_SECONDS:
+        step = span / (len(t) - 1)
+        unit = ""
+        if step > 1e5:
+            unit = " (nanoseconds? divide by 1e9)"
+        elif step > 1:
+            unit = " (milliseconds? divide by 1e3)"
+        raise DataError(
+            path,
+            f"t spans {span:.4g} s over {len(t)} samples (one every {step:.3g} s), longer than the "
+            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{unit}",
+            column="t",
+        )
+
+
 def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ) -> pd.DataFrame:
     """All columns onto t = 0, 1/rate, ... by shape-preserving cubic (PCHIP) interpolation.
 
@@ -58,7 +79,7 @@ def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ) -> pd.DataFrame
     t = df["t"].to_numpy() - df["t"].iloc[0]
     grid = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
     cols = [c for c in df.columns if c != "t"]
-    values = df[cols].to_numpy(dtype=float)
+    values = df[cols].to_numpy(dtype=float, copy=True)  # pandas >= 3 hands out read-only views
     if all(q in cols for q in QUAT):
         idx = [cols.index(q) for q in QUAT]
         values[:, idx] = make_continuous(values[:, idx])
@@ -77,12 +98,14 @@ def load_demo(path: Path, robot=None) -> Demo:
     cols = header_of(path)
     if "x" in cols:
         df = read_table(path, "taskspace")
+        check_seconds(path, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy()):
             df = resample_uniform(df)
     elif any(c in cols for c in ("shoulder_pan_joint", "fx")) or robot is not None:
         if robot is None:
             raise DataError(path, "a joint-space demonstration needs a robot model")
         df = read_table(path, "demonstration")
+        check_seconds(path, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy()):
             df = resample_uniform(df)
         q = df[list(robot.joint_names)].to_numpy()
@@ -99,6 +122,7 @@ def load_raw_series(inputs: list[Path]) -> tuple[list[str], list[tuple[np.ndarra
     tables = []
     for p in inputs:
         df = read_table(p, "raw")
+        check_seconds(p, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy() - df["t"].iloc[0]):
             df = resample_uniform(df)
         tables.append((p, df))
