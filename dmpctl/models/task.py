@@ -180,7 +180,8 @@ def _first_dofs(model, d: int):
     """The first ``d`` DOFs of a model (the position part of a position + Euler model)."""
     return dataclasses.replace(
         model, y0=model.y0[:d], g=model.g[:d], weights=model.weights[:d], dof_names=model.dof_names[:d],
-        dof_scaling=model.dof_scaling[:d], amplitude=model.amplitude[:d],
+        dof_scaling=model.dof_scaling[:d], amplitude=model.amplitude[:d], settle_tol=model.settle_tol[:d],
+        yd0=model.yd0[:d],
     )  # fmt: skip
 
 
