@@ -118,3 +118,21 @@ def test_debug_shows_the_traceback(tmp_path):
     good_demo().drop(columns=["t"]).to_csv(bad, index=False)
     result = invoke("--debug", "convert", bad, "--out", tmp_path / "o")
     assert result.exit_code != 0 and result.exc_info is not None
+
+
+@pytest.mark.parametrize("quaternion", [(0.0, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0)])
+def test_a_task_csv_with_no_unit_quaternion_is_refused(tmp_path, quaternion):
+    # given without Euler angles, the quaternion is what the angles are computed from (stages/demos.py)
+    t = np.arange(0.0, 2.0001, 0.01)
+    demo = pd.DataFrame(
+        {"t": t, "x": 0.4 + 0.05 * t, "y": -0.1, "z": 0.3, "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0}
+    )
+    demo.loc[5, ["qw", "qx", "qy", "qz"]] = quaternion
+    demo.to_csv(tmp_path / "task.csv", index=False)
+    r = invoke("fit", "--space", "task", tmp_path / "task.csv", "--out", tmp_path / "m.json")
+    norm = np.linalg.norm(quaternion)
+    assert (
+        r.exit_code == 1
+        and r.stderr.strip() == f"error: {tmp_path / 'task.csv'}:7:qw: quaternion norm {norm:g} is not 1"
+    )
+    assert not (tmp_path / "m.json").exists()

@@ -207,6 +207,11 @@ Examples:
 @click.option("--start", default=None, metavar="V1,V2,...", help="Start for raw/task/spd models.")
 @click.option("--goal", default=None, metavar="V1,V2,...", help="Goal for raw/task/spd models.")
 @click.option("--tau", default=None, type=click.FloatRange(min=0, min_open=True), help="New duration [s].")
+@click.option(
+    "--from-rest", is_flag=True,
+    help="Start a raw/task/spd movement at rest even where the demonstrations were already moving when their "
+    "recording began (by default it starts as they did; hole grids always start at rest).",
+)  # fmt: skip
 @click.option("--obstacle", "obstacles", multiple=True, metavar="X,Y,Z", help="Point obstacle (repeatable).")
 @click.option(
     "--avoid-gamma", default=1000.0, show_default=True, help="Obstacle coupling gain γ (Hoffmann 2009)."
@@ -246,7 +251,7 @@ Examples:
 @click.option("--no-plots", is_flag=True, help="Do not write the PNG figures.")
 @json_option
 @handle_errors
-def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachable, start, goal, tau, obstacles,
+def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachable, start, goal, tau, from_rest, obstacles,
              avoid_gamma, avoid_beta, then, goal_orientation, fmt, corrections, yaw_spread, seed, unturned,
              no_plots, as_json):  # fmt: skip
     """Generate per-hole joint trajectories and the force profile from a model.
@@ -268,6 +273,7 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
         start=float_list(start, "--start"),
         goal=float_list(goal, "--goal"),
         tau=tau,
+        from_rest=from_rest,
         obstacles=[float_list(o, "--obstacle", 3) for o in obstacles],
         avoid_gamma=avoid_gamma,
         avoid_beta=avoid_beta,

@@ -218,6 +218,8 @@ def rollout_with_obstacles(
     tau: float | None = None,
     dt: float | None = None,
     settle: bool = True,
+    *,
+    yd0: np.ndarray | None = None,
 ) -> Rollout:
     """A 3D position DMP rollout steered around point obstacles (:func:`obstacle_coupling` added to τż).
 
@@ -236,4 +238,4 @@ def rollout_with_obstacles(
     def hook(t: float, y: np.ndarray, yd: np.ndarray) -> np.ndarray:
         return obstacle_coupling(y, yd, obs, gamma, beta)
 
-    return rollout(model, y0, g, tau, dt, settle, coupling=hook)
+    return rollout(model, y0, g, tau, dt, settle, coupling=hook, yd0=yd0)

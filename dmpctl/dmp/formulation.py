@@ -253,13 +253,15 @@ class DMPModel:
             raise DMPError(f"tau and dt must be finite and > 0 (got {tau}, {dt})")
         return y0, g, tau, dt
 
-    def start_velocity(self, y0: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """The demonstrated start velocity ``yd0`` for a movement from ``y0`` to ``g``, scaled like the forcing
-        term (exact spatial scaling for ``"g-y0"`` DOFs); for ``rollout(..., yd0=...)`` to start a movement
-        like the demonstration started."""
+    def start_velocity(self, y0: np.ndarray, g: np.ndarray, tau: float | None = None) -> np.ndarray:
+        """The demonstrated start velocity ``yd0`` for a movement from ``y0`` to ``g`` lasting ``tau`` (default
+        the model's), scaled like the forcing term (exact spatial scaling for ``"g-y0"`` DOFs) and in time
+        (the same ``τ·ẏ`` at the start); for ``rollout(..., yd0=...)`` to start a movement like the
+        demonstration started."""
         own = forcing_scale(self.dof_scaling, self.y0, self.g, self.amplitude)
         new = forcing_scale(self.dof_scaling, y0, g, self.amplitude)
-        return self.yd0 * np.divide(new, own, out=np.ones_like(new), where=own != 0)
+        slower = 1.0 if tau is None else self.tau / float(tau)
+        return self.yd0 * np.divide(new, own, out=np.ones_like(new), where=own != 0) * slower
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types. Floats go through ``float`` -> ``repr``, which round-trips exactly in JSON."""

@@ -241,7 +241,7 @@ def rollout(
     """
     q0, g = resolve(model, q0, g)
     y0 = chart(q0, g)
-    yd0 = model.chart.start_velocity(y0, np.zeros(3)) if start_velocity else None
+    yd0 = model.chart.start_velocity(y0, np.zeros(3), tau) if start_velocity else None
     r = chart_rollout(model.chart, y0, np.zeros(3), tau, dt, settle, yd0=yd0)
     q = orientation(r.y, g)
     q[0] = q0

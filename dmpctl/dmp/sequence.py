@@ -44,6 +44,7 @@ def sequence_rollout(
     dt: float | None = None,
     switch_at: Sequence[float] | None = None,
     settle: bool = True,
+    yd0: np.ndarray | None = None,
 ) -> SequenceRollout:
     """Run ``models[i]`` towards ``goals[i]`` (None: its own goal) one after the other (module docstring).
 
@@ -68,7 +69,7 @@ def sequence_rollout(
         raise DMPError("switch_at fractions must be > 0")
     dt = models[0].dt if dt is None else float(dt)
     y = models[0].y0.copy() if y0 is None else np.asarray(y0, dtype=float).reshape(n_dof)
-    yd = np.zeros(n_dof)
+    yd = np.zeros(n_dof) if yd0 is None else np.asarray(yd0, dtype=float).reshape(n_dof)
     parts: list[tuple[np.ndarray, ...]] = []
     switches: list[float] = []
     t0 = 0.0

@@ -303,7 +303,7 @@ def rollout(
     if X0.shape != model.X0.shape or Xg.shape != model.X0.shape:
         raise DMPError(f"model is for {model.X0.shape} matrices, got {X0.shape} and {Xg.shape}")
     y0 = chart(X0, Xg)
-    yd0 = model.chart.start_velocity(y0, np.zeros_like(y0)) if start_velocity else None
+    yd0 = model.chart.start_velocity(y0, np.zeros_like(y0), tau) if start_velocity else None
     r = chart_rollout(model.chart, y0, np.zeros_like(y0), tau, dt, settle, yd0=yd0)
     X = matrix(r.y, Xg)
     X[0] = X0

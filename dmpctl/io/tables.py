@@ -140,6 +140,10 @@ def read_table(path: str | Path, schema_name: str) -> pd.DataFrame:
         hint = next((f" (the header is {cols[0]!r}: columns must be separated by commas, not {sep!r})"
                      for sep in (";", "\t", "|") if len(cols) == 1 and sep in cols[0]), "")  # fmt: skip
         raise DataError(path, f"missing required column(s): {', '.join(missing)}{hint}")
+    groups = alternatives(schema)
+    if groups and not any(all(c in cols for c in g) for g in groups):
+        needs = " or ".join(", ".join(g) for g in groups)
+        raise DataError(path, f"missing column(s): needs {needs}")
     if schema.get("additionalProperties", True) is False:
         known = set(schema.get("properties", {}))
         unknown = [c for c in cols if c not in known]
@@ -176,6 +180,12 @@ def read_table(path: str | Path, schema_name: str) -> pd.DataFrame:
     return num
 
 
+def alternatives(schema: dict) -> list[list[str]]:
+    """The column groups of the schema's ``anyOf``, of which a table must have one whole (e.g. a task-space
+    orientation as a quaternion or as Euler angles)."""
+    return [list(alt["required"]) for alt in schema.get("anyOf", []) if "required" in alt]
+
+
 def known_order(schema: dict) -> list[str]:
     order = schema.get("x-dmpctl", {}).get("column_order", [])
     return order + [c for c in schema.get("properties", {}) if c not in order]
@@ -193,6 +203,9 @@ def csv_bytes(names: Sequence[str], columns: Sequence[np.ndarray], schema_name: 
     missing = [c for c in schema.get("required", []) if c not in names]
     if missing:
         raise ValueError(f"{schema_name} table lacks columns {missing}")
+    groups = alternatives(schema)
+    if groups and not any(all(c in names for c in g) for g in groups):
+        raise ValueError(f"{schema_name} table lacks one of the column groups {groups}")
     if len(names) != len(columns):
         raise ValueError(f"{len(names)} names for {len(columns)} columns")
     cols = [np.asarray(c) for c in columns]

@@ -76,6 +76,9 @@ class GenerateOptions:
     start: tuple[float, ...] | None = None
     goal: tuple[float, ...] | None = None
     tau: float | None = None
+    #: a single movement (raw, task --start/--goal, spd) starts at rest even where the demonstrations started
+    #: moving (a model's ``yd0``); a hole grid's trajectories always start at rest (the robot is)
+    from_rest: bool = False
     obstacles: list[tuple[float, float, float]] = field(default_factory=list)
     #: Hoffmann et al. 2009's obstacle-coupling gains (gamma in units of tau*z per unit velocity, beta in 1/rad)
     avoid_gamma: float = 1000.0

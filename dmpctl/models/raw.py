@@ -28,11 +28,13 @@ from dmpctl.models.task import DT, reproduction_rmse
 
 
 def rollout_with_obstacles(model, y0, g, options: GenerateOptions, path: Path):
-    """The model's rollout from y0 to g, around ``options.obstacles`` if there are any."""
+    """The model's rollout from y0 to g, around ``options.obstacles`` if there are any, starting as the
+    demonstrations started (:func:`start_velocity`)."""
     from dmpctl.dmp import rollout
 
+    yd0 = start_velocity(model, y0, g, options)
     if not options.obstacles:
-        return rollout(model, y0=y0, g=g, tau=options.tau, dt=DT)
+        return rollout(model, y0=y0, g=g, tau=options.tau, dt=DT, yd0=yd0)
     from dmpctl.dmp.coupling import rollout_with_obstacles as avoid
 
     if list(model.dof_names) != ["x", "y", "z"]:
@@ -41,8 +43,15 @@ def rollout_with_obstacles(model, y0, g, options: GenerateOptions, path: Path):
         )
     obstacles = np.asarray(options.obstacles, dtype=float)
     return avoid(
-        model, obstacles, options.avoid_gamma, options.avoid_beta, y0=y0, g=g, tau=options.tau, dt=DT
+        model, obstacles, options.avoid_gamma, options.avoid_beta, y0=y0, g=g, tau=options.tau, dt=DT, yd0=yd0
     )
+
+
+def start_velocity(model, y0, g, options: GenerateOptions):
+    """The velocity a single movement starts with: the demonstrations' (the model's ``yd0``, zero where they
+    started at rest), scaled to the new start, goal and duration, so a demonstration that was already moving
+    when the recording began is reproduced from its first sample; zero with ``--from-rest``."""
+    return None if options.from_rest else model.start_velocity(y0, g, options.tau)
 
 
 @dataclass
@@ -100,7 +109,8 @@ class RawModel(Model):
             models.append(other.dmp)
         last = models[-1]
         g_last = None if options.goal is None else vector(options.goal, last.n_dof, "--goal", path)
-        r = sequence_rollout(models, [None] * (len(models) - 1) + [g_last], y0=y0, dt=DT)
+        yd0 = start_velocity(models[0], y0, models[0].g, options)  # the first DMP runs to its own goal
+        r = sequence_rollout(models, [None] * (len(models) - 1) + [g_last], y0=y0, dt=DT, yd0=yd0)
         values = np.column_stack([r.y, r.segment.astype(float)])
         meta = {"space": "raw", "segments": len(models), "switch_times_s": [float(t) for t in r.switch_times]}
         return Trajectory(r.t, values, [*self.dmp.dof_names, "segment"], meta)

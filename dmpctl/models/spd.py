@@ -103,7 +103,7 @@ class SPDModel(Model):
             return X
 
         r = spddmp.rollout(self.dmp, X0=matrix(options.start, "--start"), Xg=matrix(options.goal, "--goal"),
-                           tau=options.tau, dt=DT)  # fmt: skip
+                           tau=options.tau, dt=DT, start_velocity=not options.from_rest)  # fmt: skip
         iu = np.triu_indices(self.n)
         return Trajectory(r.t, r.X[:, iu[0], iu[1]], list(self.columns), {"space": "spd"})
 

@@ -164,7 +164,9 @@ def reproduction_rmse(model, demos: list[tuple[np.ndarray, np.ndarray]]) -> floa
 
     errs = []
     for t, y in demos:
-        r = rollout(model, y0=y[0], g=y[-1], tau=float(t[-1] - t[0]), dt=model.dt, n_steps=len(t) - 1)
+        tau = float(t[-1] - t[0])
+        yd0 = model.start_velocity(y[0], y[-1], tau)  # as generate starts it (models.raw.start_velocity)
+        r = rollout(model, y0=y[0], g=y[-1], tau=tau, dt=model.dt, n_steps=len(t) - 1, yd0=yd0)
         errs.append(float(np.sqrt(np.mean((r.y - y) ** 2))))
     return float(np.mean(errs))
 
@@ -482,7 +484,7 @@ class TaskModel(Model):
         r = rollout_with_obstacles(pos, y0, g, options, path)
         tau_o = o.tau if options.tau is None else o.tau * options.tau / pos.tau
         ro = qdmp.rollout(o, q0=None if start is None else start[3:], g=None if goal is None else goal[3:],
-                          tau=tau_o, dt=DT)  # fmt: skip
+                          tau=tau_o, dt=DT, start_velocity=not options.from_rest)  # fmt: skip
         n = max(len(r.t), len(ro.t))
         values = np.hstack([pad_to(r.y, n), pad_to(ro.q, n)])
         return Trajectory(np.arange(n) * DT, values, [*POSITION, *QUAT], {"space": "task"})

@@ -21,6 +21,7 @@ from dmpctl.scenario import RATE_HZ
 from dmpctl.stages.taskspace import task_table
 
 QUAT = ("qw", "qx", "qy", "qz")
+EULER = ("rx", "ry", "rz")
 WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
 #: Longest demonstration [s]. Longer spans are timestamps in another unit (ns, ms): resampled at 100 Hz, a
 #: 5 s demonstration stamped in ns would need a grid of 5e11 samples.
@@ -97,7 +98,7 @@ def load_demo(path: Path, robot=None) -> Demo:
     path = Path(path)
     cols = header_of(path)
     if "x" in cols:
-        df = read_table(path, "taskspace")
+        df = with_both_orientations(path, read_table(path, "taskspace"))
         check_seconds(path, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy()):
             df = resample_uniform(df)
@@ -115,6 +116,38 @@ def load_demo(path: Path, robot=None) -> Demo:
             path, "neither a task-space CSV (x, y, z, ...) nor a demonstration CSV (joints, wrench)"
         )
     return Demo(path=path, table=df)
+
+
+def with_both_orientations(path: Path, df: pd.DataFrame) -> pd.DataFrame:
+    """A task-space table that gives its orientation one way (quaternion or XYZ Euler angles, the schema's
+    ``anyOf``) gets the other, computed as convert computes it (:func:`dmpctl.stages.taskspace.rotation_features`);
+    the given columns are kept as they are. Quaternions must be unit quaternions (to 1e-3, as the fit's)."""
+    from scipy.spatial.transform import Rotation
+
+    from dmpctl.stages.taskspace import rotation_features
+
+    has_quat, has_euler = all(c in df for c in QUAT), all(c in df for c in EULER)
+    if has_quat:
+        norm = np.linalg.norm(df[list(QUAT)].to_numpy(), axis=1)
+        bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+        if len(bad):
+            raise DataError(
+                path, f"quaternion norm {norm[bad[0]]:.6g} is not 1", row=int(bad[0]) + 2, column="qw"
+            )
+    if has_quat and has_euler:
+        return df
+    if has_quat:
+        rot = Rotation.from_quat(df[list(QUAT)].to_numpy(), scalar_first=True)
+    else:
+        rot = Rotation.from_euler("xyz", df[list(EULER)].to_numpy())
+    quat, euler = rotation_features(rot.as_matrix())
+    df = df.copy()
+    for names, values in ((QUAT, quat), (EULER, euler)):
+        if not all(c in df for c in names):
+            at = df.columns.get_loc("z") + 1 if names == QUAT else df.columns.get_loc("qz") + 1
+            for k, c in enumerate(names):
+                df.insert(at + k, c, values[:, k])
+    return df
 
 
 def load_raw_series(inputs: list[Path]) -> tuple[list[str], list[tuple[np.ndarray, np.ndarray]]]:
