@@ -89,3 +89,19 @@ def test_nanosecond_timestamps_are_refused_in_one_line(tmp_path, space):
     assert r.exit_code == 1 and len(lines) == 1, r.stderr
     assert lines[0].startswith(f"error: {bad}:t: ") and "nanoseconds" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo_ns.csv"]
+
+
+@pytest.mark.parametrize("space", ["task", "joint"])
+def test_millisecond_timestamps_of_a_short_robot_demo_are_refused(tmp_path, space):
+    # 3 s in ms spans 3000 "s", under the hour: what gives it away is one sample every 8 or 10 "s"
+    demo = pd.read_csv(DEMOS[0]) if space == "joint" else task_demo(np.arange(0.0, 3.0 + 1e-9, 0.01), 3.0)
+    demo = demo[demo["t"] <= 3.0].copy()
+    demo["t"] = demo["t"] * 1e3
+    bad = tmp_path / "demo_ms.csv"
+    demo.to_csv(bad, index=False, float_format="%.17g")
+    args = ["fit", "--space", space, str(bad), "--out", str(tmp_path / "m.json"), "--no-plots"]
+    r = CliRunner().invoke(cli, args, catch_exceptions=False)
+    step = {"joint": 8, "task": 10}[space]  # the fixtures' 125 Hz, the task demo's 100 Hz
+    assert r.exit_code == 1, r.stderr
+    assert r.stderr.strip().startswith(f"error: {bad}:t: one sample every {step} s")
+    assert "milliseconds? divide by 1e3" in r.stderr

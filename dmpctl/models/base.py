@@ -252,6 +252,8 @@ def vector(values: Any, n: int, what: str, path: Path) -> np.ndarray:
     v = np.asarray(values, dtype=float)
     if v.shape != (n,):
         raise DataError(path, f"{what} needs {n} values, got {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise DataError(path, f"{what} has a non-finite value: {','.join(f'{x:g}' for x in v)}")
     return v
 
 

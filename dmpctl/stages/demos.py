@@ -26,6 +26,8 @@ WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
 #: Longest demonstration [s]. Longer spans are timestamps in another unit (ns, ms): resampled at 100 Hz, a
 #: 5 s demonstration stamped in ns would need a grid of 5e11 samples.
 MAX_DEMO_SECONDS = 3600.0
+#: Longest median sample interval of a robot's demonstration [s] (a UR driver 125 Hz, motion capture 100+ Hz).
+MAX_ROBOT_SAMPLE_S = 0.5
 
 
 @dataclass
@@ -51,8 +53,19 @@ def is_uniform(t: np.ndarray, rate_hz: float = RATE_HZ) -> bool:
     return abs(t[0]) < 1e-9 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-6)
 
 
-def check_seconds(path: Path, t: np.ndarray) -> None:
-    """Refuse a time column that cannot be seconds of one demonstration (it spans more than an hour)."""
+def check_seconds(path: Path, t: np.ndarray, robot: bool = True) -> None:
+    """Refuse a time column that cannot be seconds of one demonstration: it spans more than an hour, or (a
+    robot's demonstration, recorded at tens of Hz or more) it has fewer than 1 / MAX_ROBOT_SAMPLE_S samples
+    a second."""
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if robot and step > MAX_ROBOT_SAMPLE_S:
+        unit = " (milliseconds? divide by 1e3)" if step < 1e3 else " (nanoseconds? divide by 1e9)"
+        raise DataError(
+            path,
+            f"one sample every {step:.3g} s: a robot's demonstration is recorded at tens of Hz or more, t must "
+            f"be in seconds{unit}",
+            column="t",
+        )
     span = float(t[-1] - t[0])
     if span > MAX_DEMO_SECONDS:
         step = span / (len(t) - 1)
@@ -155,7 +168,7 @@ def load_raw_series(inputs: list[Path]) -> tuple[list[str], list[tuple[np.ndarra
     tables = []
     for p in inputs:
         df = read_table(p, "raw")
-        check_seconds(p, df["t"].to_numpy())
+        check_seconds(p, df["t"].to_numpy(), robot=False)  # any series: a slow one may be in seconds
         if not is_uniform(df["t"].to_numpy() - df["t"].iloc[0]):
             df = resample_uniform(df)
         tables.append((p, df))

@@ -45,6 +45,15 @@ def generate(model_path: Path, out_dir: Path, options: GenerateOptions, progress
         raise DataError(
             model_path, f"--format {options.format} applies to hole grids; one movement is trajectory.csv"
         )
+    grid_only = [name for name, given in (
+        ("--radii", options.radii_mm is not None), ("--per-circle", options.per_circle is not None),
+        ("--holes", options.holes_file is not None), ("--skip-unreachable", options.skip_unreachable),
+        ("--yaw-spread", options.yaw_spread_deg > 0), ("--unturned", not options.turn_with_hole),
+        ("--goal-orientation", options.goal_orientation != "taught"), ("--corrections", bool(options.corrections)),
+    ) if given]  # fmt: skip
+    if grid_only:
+        what = "a single movement" if options.pose_to_pose else f"one movement (a {model.space} model)"
+        raise DataError(model_path, f"{', '.join(grid_only)} apply to hole grids; this generates {what}")
     return write_trajectory(Path(out_dir), model.trajectory(options, Path(model_path)))
 
 

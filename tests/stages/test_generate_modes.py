@@ -54,6 +54,24 @@ def test_raw_model_scales_exactly_to_a_new_goal(tmp_path):
     assert np.abs(a["a"].to_numpy()[:n] - df["a"].to_numpy()).max() < 2e-3
 
 
+def test_a_single_movement_refuses_grid_options_and_non_finite_goals(tmp_path):
+    t = np.arange(0, 2.0001, 0.01)
+    pd.DataFrame({"t": t, "a": min_jerk(t / 2), "b": -min_jerk(t / 2)}).to_csv(
+        tmp_path / "sig.csv", index=False
+    )
+    assert invoke("fit", tmp_path / "sig.csv", "--out", tmp_path / "m.json", "--space", "raw").exit_code == 0
+    model = tmp_path / "m.json"
+    for args, message in (
+        (("--radii", "30", "--yaw-spread", "5"), "--radii, --yaw-spread apply to hole grids; this generates one "
+         "movement (a raw model)"),
+        (("--goal", "nan,1"), "--goal has a non-finite value: nan,1"),
+        (("--start", "0,inf"), "--start has a non-finite value: 0,inf"),
+    ):  # fmt: skip
+        r = invoke("generate", model, "--out", tmp_path / "out", *args)
+        assert r.exit_code == 1 and r.stderr.strip() == f"error: {model}: {message}", r.stderr
+        assert not (tmp_path / "out").exists()
+
+
 def test_task_model_avoids_an_obstacle_and_reaches_the_goal(tmp_path):
     t = np.arange(0, 2.0001, 0.01)
     s = min_jerk(t / 2)
