@@ -21,7 +21,13 @@ from dmpctl.scenario import RATE_HZ
 from dmpctl.stages.taskspace import task_table
 
 QUAT = ("qw", "qx", "qy", "qz")
+EULER = ("rx", "ry", "rz")
 WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
+#: Longest demonstration [s]. Longer spans are timestamps in another unit (ns, ms): resampled at 100 Hz, a
+#: 5 s demonstration stamped in ns would need a grid of 5e11 samples.
+MAX_DEMO_SECONDS = 3600.0
+#: Longest median sample interval of a robot's demonstration [s] (a UR driver 125 Hz, motion capture 100+ Hz).
+MAX_ROBOT_SAMPLE_S = 0.5
 
 
 @dataclass
@@ -47,6 +53,35 @@ def is_uniform(t: np.ndarray, rate_hz: float = RATE_HZ) -> bool:
     return abs(t[0]) < 1e-9 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-6)
 
 
+def check_seconds(path: Path, t: np.ndarray, robot: bool = True) -> None:
+    """Refuse a time column that cannot be seconds of one demonstration: it spans more than an hour, or (a
+    robot's demonstration, recorded at tens of Hz or more) it has fewer than 1 / MAX_ROBOT_SAMPLE_S samples
+    a second."""
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if robot and step > MAX_ROBOT_SAMPLE_S:
+        unit = " (milliseconds? divide by 1e3)" if step < 1e3 else " (nanoseconds? divide by 1e9)"
+        raise DataError(
+            path,
+            f"one sample every {step:.3g} s: a robot's demonstration is recorded at tens of Hz or more, t must "
+            f"be in seconds{unit}",
+            column="t",
+        )
+    span = float(t[-1] - t[0])
+    if span > MAX_DEMO_SECONDS:
+        step = span / (len(t) - 1)
+        unit = ""
+        if step > 1e5:
+            unit = " (nanoseconds? divide by 1e9)"
+        elif step > 1:
+            unit = " (milliseconds? divide by 1e3)"
+        raise DataError(
+            path,
+            f"t spans {span:.4g} s over {len(t)} samples (one every {step:.3g} s), longer than the "
+            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{unit}",
+            column="t",
+        )
+
+
 def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ) -> pd.DataFrame:
     """All columns onto t = 0, 1/rate, ... by shape-preserving cubic (PCHIP) interpolation.
 
@@ -58,7 +93,7 @@ def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ) -> pd.DataFrame
     t = df["t"].to_numpy() - df["t"].iloc[0]
     grid = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
     cols = [c for c in df.columns if c != "t"]
-    values = df[cols].to_numpy(dtype=float)
+    values = df[cols].to_numpy(dtype=float, copy=True)  # pandas >= 3 hands out read-only views
     if all(q in cols for q in QUAT):
         idx = [cols.index(q) for q in QUAT]
         values[:, idx] = make_continuous(values[:, idx])
@@ -76,13 +111,15 @@ def load_demo(path: Path, robot=None) -> Demo:
     path = Path(path)
     cols = header_of(path)
     if "x" in cols:
-        df = read_table(path, "taskspace")
+        df = with_both_orientations(path, read_table(path, "taskspace"))
+        check_seconds(path, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy()):
             df = resample_uniform(df)
     elif any(c in cols for c in ("shoulder_pan_joint", "fx")) or robot is not None:
         if robot is None:
             raise DataError(path, "a joint-space demonstration needs a robot model")
         df = read_table(path, "demonstration")
+        check_seconds(path, df["t"].to_numpy())
         if not is_uniform(df["t"].to_numpy()):
             df = resample_uniform(df)
         q = df[list(robot.joint_names)].to_numpy()
@@ -94,11 +131,44 @@ def load_demo(path: Path, robot=None) -> Demo:
     return Demo(path=path, table=df)
 
 
+def with_both_orientations(path: Path, df: pd.DataFrame) -> pd.DataFrame:
+    """A task-space table that gives its orientation one way (quaternion or XYZ Euler angles, the schema's
+    ``anyOf``) gets the other, computed as convert computes it (:func:`dmpctl.stages.taskspace.rotation_features`);
+    the given columns are kept as they are. Quaternions must be unit quaternions (to 1e-3, as the fit's)."""
+    from scipy.spatial.transform import Rotation
+
+    from dmpctl.stages.taskspace import rotation_features
+
+    has_quat, has_euler = all(c in df for c in QUAT), all(c in df for c in EULER)
+    if has_quat:
+        norm = np.linalg.norm(df[list(QUAT)].to_numpy(), axis=1)
+        bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+        if len(bad):
+            raise DataError(
+                path, f"quaternion norm {norm[bad[0]]:.6g} is not 1", row=int(bad[0]) + 2, column="qw"
+            )
+    if has_quat and has_euler:
+        return df
+    if has_quat:
+        rot = Rotation.from_quat(df[list(QUAT)].to_numpy(), scalar_first=True)
+    else:
+        rot = Rotation.from_euler("xyz", df[list(EULER)].to_numpy())
+    quat, euler = rotation_features(rot.as_matrix())
+    df = df.copy()
+    for names, values in ((QUAT, quat), (EULER, euler)):
+        if not all(c in df for c in names):
+            at = df.columns.get_loc("z") + 1 if names == QUAT else df.columns.get_loc("qz") + 1
+            for k, c in enumerate(names):
+                df.insert(at + k, c, values[:, k])
+    return df
+
+
 def load_raw_series(inputs: list[Path]) -> tuple[list[str], list[tuple[np.ndarray, np.ndarray]]]:
     """Raw CSVs (schemas/raw.schema.json) with the same columns: their names and (t from 0, values) each."""
     tables = []
     for p in inputs:
         df = read_table(p, "raw")
+        check_seconds(p, df["t"].to_numpy(), robot=False)  # any series: a slow one may be in seconds
         if not is_uniform(df["t"].to_numpy() - df["t"].iloc[0]):
             df = resample_uniform(df)
         tables.append((p, df))
