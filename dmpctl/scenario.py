@@ -53,3 +53,7 @@ GRID_PER_CIRCLE = 8
 
 #: Rate of every resampled time series [Hz].
 RATE_HZ = 100.0
+#: Longest demonstration [s], convert's resampled span and fit's time column alike: demonstrations last seconds
+#: to minutes; a longer span is a clock jump bridged by --allow-gaps or times in another unit (ns, ms), which
+#: the 100 Hz grid would fill with 1e8 samples or more (4.5 GB per 6-column array).
+MAX_DEMO_SECONDS = 3600.0

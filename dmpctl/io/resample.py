@@ -52,7 +52,7 @@ from scipy.interpolate import CubicSpline
 from dmpctl.dmp.lie import make_continuous as continuous_quaternions
 from dmpctl.errors import DataError
 from dmpctl.io.bags import Recording
-from dmpctl.scenario import RATE_HZ
+from dmpctl.scenario import MAX_DEMO_SECONDS, RATE_HZ
 
 #: A joint more than this far from its rest pose [rad] means the robot is moving: 0.011°, ≈0.1 mm at the
 #: UR5's 0.5 m reach — small, so a slow final insertion is not cut short, and 20x the encoder noise.
@@ -62,10 +62,6 @@ IDLE_TOL_M = 1e-4
 #: Rest kept before the motion starts and after it ends [s].
 IDLE_TOL_N = 1.5  # N, see "Idle trimming" above
 TRIM_MARGIN_S = 0.2
-#: Longest demonstration resampled [s]: demonstrations last seconds to minutes, and an hour at 100 Hz is
-#: already 360,000 rows; beyond it the times are wrong (a clock jump bridged by --allow-gaps), and the
-#: grid would exhaust memory (a 1e6 s jump: 1e8 samples, 4.5 GB per 6-column array).
-MAX_DURATION_S = 3600.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,7 +264,7 @@ def resample(
             keep_lo = max(lo, motion[0] - trim_margin_s)
             keep_hi = min(hi, motion[1] + trim_margin_s)
 
-    if keep_hi - keep_lo > MAX_DURATION_S:
+    if keep_hi - keep_lo > MAX_DEMO_SECONDS:
         inside_gaps = [g for g in gaps if g["t_s"] < keep_hi and g["t_s"] + g["length_s"] > keep_lo]
         longest = max(inside_gaps, key=lambda g: g["length_s"], default=None)
         cause = (
@@ -279,7 +275,7 @@ def resample(
         raise DataError(
             rec.source,
             f"{cause}recording would last {(keep_hi - keep_lo) / 3600:.1f} h at {rate_hz:g} Hz, longer than the "
-            f"{MAX_DURATION_S / 3600:g} h a demonstration may last: times wrong, or cut the recording",
+            f"{MAX_DEMO_SECONDS / 3600:g} h a demonstration may last: times wrong, or cut the recording",
         )
     n = int(np.floor((keep_hi - keep_lo) * rate_hz + 1e-9)) + 1
     t = np.arange(n) / rate_hz

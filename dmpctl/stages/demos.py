@@ -17,15 +17,12 @@ from dmpctl.dmp.lie import make_continuous
 from dmpctl.errors import DataError
 from dmpctl.io.tables import csv_header as header_of
 from dmpctl.io.tables import read_table
-from dmpctl.scenario import RATE_HZ
+from dmpctl.scenario import MAX_DEMO_SECONDS, RATE_HZ
 from dmpctl.stages.taskspace import task_table
 
 QUAT = ("qw", "qx", "qy", "qz")
 EULER = ("rx", "ry", "rz")
 WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
-#: Longest demonstration [s]. Longer spans are timestamps in another unit (ns, ms): resampled at 100 Hz, a
-#: 5 s demonstration stamped in ns would need a grid of 5e11 samples.
-MAX_DEMO_SECONDS = 3600.0
 #: Longest median sample interval of a robot's demonstration [s] (a UR driver 125 Hz, motion capture 100+ Hz).
 MAX_ROBOT_SAMPLE_S = 0.5
 

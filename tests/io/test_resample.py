@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from dmpctl.errors import DataError
 from dmpctl.io.bags import Recording, read_recording
 from dmpctl.io.resample import IDLE_TOL_M, IDLE_TOL_RAD, TRIM_MARGIN_S, continuous_quaternions, resample
-from dmpctl.scenario import UR_JOINTS
+from dmpctl.scenario import MAX_DEMO_SECONDS, UR_JOINTS
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "bags"
 K = np.arange(1, 7)
@@ -262,10 +262,8 @@ def test_a_still_recording_is_flagged_and_a_slight_motion_is_not() -> None:
 
 def test_a_clock_jump_bridged_by_allow_gaps_is_refused_beyond_the_longest_demonstration() -> None:
     """A 125 Hz recording whose clock jumps forward mid-motion: --allow-gaps would fill the jump with 100 Hz
-    samples (1e6 s: 1e8 rows, 4.5 GB an array). Past MAX_DURATION_S it is one line naming the gap; below it
+    samples (1e6 s: 1e8 rows, 4.5 GB an array). Past MAX_DEMO_SECONDS it is one line naming the gap; below it
     (a 600 s jump) it is bridged as before. The 2 h jump here would have allocated 35 MB on the old code."""
-    from dmpctl.io.resample import MAX_DURATION_S
-
     tj = np.arange(0, 4.0, 1 / 125)
     tw = np.arange(0, 4.0, 0.01)
     for jump, refused in ((2 * 3600.0, True), (600.0, False)):
@@ -280,4 +278,4 @@ def test_a_clock_jump_bridged_by_allow_gaps_is_refused_beyond_the_longest_demons
                 DataError, match=r"gap of 7200\.0\d\d s at t=1\.99\d s, so the recording would last 2\.0 h"
             ) as info:
                 resample(rec, allow_gaps=True, trim=trim)
-            assert f"longer than the {MAX_DURATION_S / 3600:g} h" in str(info.value)
+            assert f"longer than the {MAX_DEMO_SECONDS / 3600:g} h" in str(info.value)
