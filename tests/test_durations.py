@@ -58,3 +58,35 @@ def test_orientation_movement_lasts_as_long_as_its_demonstration(tmp_path):
     )
     duration = pd.read_csv(tmp_path / "g" / "trajectory.csv")["t"].iloc[-1]
     assert duration <= 1.25 * 2.0  # measured 2.0 s
+
+
+def test_joint_chain_with_a_still_wrist_lasts_as_long_as_its_demonstration(tmp_path):
+    """A kinesthetic UR5 demonstration with the tool held down: wrist 2 hardly moves (its range is the encoder
+    noise, 3e-5 rad), the other joints tenths of a radian. The joint DMP's tolerance is in the chain's scale,
+    so that joint does not hold the grid back: before, its tolerance was 1e-4 of 3e-5 rad and the generated
+    trajectories ran 2.1x the demonstration (13.7 s for a 6.5 s demo), with the tool at the hole by 6.5 s."""
+    from dmpctl.robot.ik import ik, ik_path
+    from dmpctl.robot.model import RobotModel
+    from dmpctl.scenario import TAUGHT_GOAL, TOOL_DOWN, UR_JOINTS
+
+    robot = RobotModel.load()
+    t = np.arange(0.0, 6.0, 0.008)  # 125 Hz, cut at the end of the descent (not at rest)
+    s = np.clip(t / 6.0, 0.0, 1.0)
+    s = 10 * s**3 - 15 * s**4 + 6 * s**5
+    P = TAUGHT_GOAL + np.outer(1.0 - s, [0.03, 0.015, 0.11])
+    q_ref = np.array([1.3258, -1.4773, 2.1684, -2.2619, -1.5708, 2.8966])
+    Q = ik_path(robot, P, TOOL_DOWN, ik(robot, P[0], TOOL_DOWN, q_ref))
+    Q += np.random.default_rng(3).normal(0.0, 2e-5, Q.shape)  # joint encoder noise
+    demo = tmp_path / "demo.csv"
+    pd.DataFrame(np.column_stack([t, Q]), columns=["t", *UR_JOINTS]).to_csv(demo, index=False)
+    run("convert", demo, "--out", tmp_path / "task")
+    run("fit", tmp_path / "task" / "demo.csv", "--out", tmp_path / "m.json", "--no-plots")
+    run("generate", tmp_path / "m.json", "--out", tmp_path / "g", "--radii", "30,150", "--per-circle", "4",
+        "--format", "npz", "--no-plots")  # fmt: skip
+    demo_s = durations([tmp_path / "task" / "demo.csv"])[0]
+    with np.load(tmp_path / "g" / "trajectories.npz") as z:
+        duration, Y = float(z["t"][-1]), z["trajectory"][:, -1, :6]
+    assert duration <= 1.25 * demo_s  # measured 1.04
+    holes = pd.read_csv(tmp_path / "g" / "holes.csv")
+    p_end, _ = robot.fk_batch(Y)
+    assert np.linalg.norm(p_end - holes[["x", "y", "z"]].to_numpy(), axis=1).max() < 1e-4  # 0.1 mm

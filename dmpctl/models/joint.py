@@ -59,6 +59,10 @@ class JointModel(TaskModel):
         q_start = ik(robot, tf.p[0], tf.rot[0], q_goal_ref)
         q_eq = ik_path(robot, tf.p, tf.rot, q_start)
         joint = fit(tf.t, q_eq, options.formulation(), dof_names=names)
+        # The joints share one unit and move one tool, so each ends to the chain's scale: a joint that hardly
+        # moved (wrist 2 under a tool held down: a range of encoder noise) would otherwise have to come within
+        # 1e-4 of micro-radians and hold every trajectory for its whole tail (2.1x the demonstration).
+        joint.settle_tol = np.maximum(joint.settle_tol, joint.formulation.settle_rel * joint.amplitude.max())
         jr = rollout(joint, n_steps=len(tf.t) - 1)
         model = cls(**cls._common(tf, forces, demos, robot, options, q_eq), joint=joint)
         rmse = np.degrees(np.sqrt(np.mean((jr.y - q_eq) ** 2)))
