@@ -186,6 +186,35 @@ def taught_hole_true(errors: SimErrors) -> np.ndarray:
     return rim + errors.hole_offset(rim)
 
 
+#: How far the trajectories' taught goal may lie from the simulated cell's taught hole [m]: the simulated robot's
+#: calibration error moves a nominal reading by up to ~2 cm (18 mm over robots 0-9); further away the goal was
+#: taught at another hole than the one the cell has.
+MAX_CELL_OFFSET_M = 0.05
+
+
+def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], taught_rim: np.ndarray) -> None:
+    """Refuse trajectories taught at a hole the simulated cell does not have (DataError naming the manifest).
+
+    The cell's block stands at its own taught hole (``record --sim``); the grid is placed relative to it. A
+    recording made elsewhere (another robot, another table) would otherwise run every episode in the air or
+    into the block and report it as a plain miss.
+    """
+    goal = np.asarray(manifest["taught_goal"], dtype=float)
+    rim = np.asarray(taught_rim, dtype=float)
+    lateral = float(np.hypot(*(goal[:2] - rim[:2])))
+    above = float(goal[2] - rim[2])  # the taught goal lies in the hole: 0 to HOLE_DEPTH below the rim
+    if (
+        lateral > MAX_CELL_OFFSET_M
+        or not -scenario.HOLE_DEPTH - MAX_CELL_OFFSET_M <= above <= MAX_CELL_OFFSET_M
+    ):
+        raise DataError(
+            traj_dir / "manifest.json",
+            f"taught goal {np.round(goal, 3).tolist()} m is {lateral * 1000:.0f} mm beside and {above * 1000:+.0f} mm "
+            f"above the simulated cell's taught hole (rim {np.round(rim, 3).tolist()} m): the sim can only execute "
+            "demonstrations taught in its cell (dmpctl record --sim)",
+        )
+
+
 def plan_jobs(
     traj_dir: Path,
     manifest: dict[str, Any],
@@ -549,6 +578,7 @@ def execute_sim(
     except ValueError as exc:
         raise DataError(traj_dir / "manifest.json", str(exc)) from None
     errors = errors if errors is not None else SimErrors(seed=int(seed))
+    check_taught_in_cell(traj_dir, manifest, taught_hole_true(errors))
     jobs = plan_jobs(traj_dir, manifest, chosen, holes, taught_hole_true(errors))
     dt = float(manifest["dt"])
     # validate every input before the first episode: a bad file fails fast, with its name

@@ -251,3 +251,26 @@ def test_workers_get_one_thread_each_unless_the_user_chose(monkeypatch):
         assert os.environ["OPENBLAS_NUM_THREADS"] == "1" and os.environ["OMP_NUM_THREADS"] == "1"
         assert os.environ["MKL_NUM_THREADS"] == "3"  # the user's choice stands
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"
+
+
+def test_trajectories_taught_at_another_hole_are_refused(tmp_path, robot):
+    """Demonstrations recorded at a hole elsewhere in the workspace (0.36 m from the cell's) ran every episode
+    in the air and reported 'missed'; the sim now refuses them in one line naming the manifest."""
+    from dmpctl.errors import DataError
+
+    goal = np.array([0.35, -0.35, 0.08])
+    traj = _descent(robot, goal, scenario.TOOL_DOWN, np.array([0.6, -1.4, 2.0, -2.17, -1.5708, 2.2]), T=1.0)
+    hole = {"hole_id": 1, "radius_mm": 0.0, "angle_deg": 0.0, "x": 0.35, "y": -0.35, "z": 0.08,
+            "file": "hole_1.csv", "samples": len(traj), "duration_s": 1.0}  # fmt: skip
+    d = write_generate_dir(tmp_path / "holes", [hole], {"hole_1.csv": traj}, goal, scenario.TOOL_DOWN)
+    with pytest.raises(DataError, match=r"manifest.json: taught goal .* 36\d mm beside .* record --sim"):
+        execute_sim(d, tmp_path / "runs", strategy="positional", workers=1)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_the_cell_accepts_its_own_taught_hole_within_the_calibration_error():
+    from dmpctl.stages.execute import check_taught_in_cell
+
+    rim = taught_hole_true(SimErrors(seed=0))
+    for offset in ([0.02, 0.0, -0.03], [0.0, -0.03, -0.045], [0.0, 0.0, 0.0]):
+        check_taught_in_cell(Path("m"), {"taught_goal": list(rim + offset)}, rim)  # no error
