@@ -312,11 +312,15 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
                 "off-axis mm",
             ):
                 table.add_column(col, justify="right")
+
+            def num(value: float | None, fmt: str) -> str:
+                return "–" if value is None else format(value, fmt)  # – : nothing made at that radius
+
             for r in s["per_radius"]:
                 table.add_row(
                     _fmt_r(r["radius_mm"]), str(r["holes"]), str(r["generated"]), str(r["refused"]),
-                    str(r["unreachable"]), f"{r['max_speed_deg_s']:.1f}", f"{r['max_goal_error_mm']:.1e}",
-                    f"{r['max_axis_deviation_mm']:.2f}",
+                    str(r["unreachable"]), num(r["max_speed_deg_s"], ".1f"), num(r["max_goal_error_mm"], ".1e"),
+                    num(r["max_axis_deviation_mm"], ".2f"),
                 )  # fmt: skip
             console.print(table)
             from dmpctl.stages.generate import APPROACH_HEIGHT
@@ -325,7 +329,7 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
                 "off-axis: largest horizontal distance of the tool point from the hole axis over the last "
                 f"{APPROACH_HEIGHT * 1000:.0f} mm of the approach (a straight insertion has 0)."
             )
-            worst = max((r["max_axis_deviation_mm"] for r in s["per_radius"]), default=0.0)
+            worst = max((r["max_axis_deviation_mm"] or 0.0 for r in s["per_radius"]), default=0.0)
             if worst > OFF_AXIS_WARN_MM:
                 hint = (
                     "; (g-y0) scaling stretches each DOF's motion by its own factor — compare `fit --scaling none` "

@@ -95,6 +95,19 @@ def _finite(rec: Recording, role: str, values: np.ndarray, t: np.ndarray) -> Non
         raise DataError(rec.source, f"{rec.topics.get(role, role)}: non-finite value at t={t[i]:.3f} s")
 
 
+def _radians(rec: Recording, q: np.ndarray, t: np.ndarray) -> None:
+    """UR joints turn at most ±2π: a larger value is degrees, or another robot's (the demonstration CSV's
+    rule, schemas/demonstration.schema.json, checked here on every recording so the bag is the one named)."""
+    big = np.abs(q) > 2 * np.pi
+    if big.any():
+        i, k = map(int, np.argwhere(big)[0])
+        raise DataError(
+            rec.source,
+            f"{rec.topics.get('joints', 'joints')}: {rec.joint_names[k]} at {q[i, k]:g} rad at t={t[i]:.3f} s "
+            "exceeds 2*pi: looks like degrees, expected radians",
+        )
+
+
 def _gaps(
     streams: dict[str, np.ndarray], topics: dict[str, str], lo: float, hi: float, max_gap_s: float
 ) -> list:
@@ -209,6 +222,7 @@ def resample(
             raise DataError(rec.source, f"{rec.topics.get(role, role)}: only {len(t)} sample(s)")
     if "joints" in streams:
         _finite(rec, "joints", rec.q, rec.joint_t)  # type: ignore[arg-type]
+        _radians(rec, rec.q, rec.joint_t)  # type: ignore[arg-type]
     if "wrench" in streams:
         _finite(rec, "wrench", rec.wrench, rec.wrench_t)  # type: ignore[arg-type]
     if "pose" in streams:

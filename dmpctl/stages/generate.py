@@ -12,6 +12,7 @@ Raw, task and SPD models also make one movement between a start and a goal (``tr
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,22 @@ def write_trajectory(out_dir: Path, traj: Trajectory) -> dict[str, Any]:
         (stage / "trajectory.csv").write_bytes(data)
     return {"trajectory": str(out_dir / "trajectory.csv"), "samples": len(traj.t),
             "duration_s": float(traj.t[-1]), **traj.meta}  # fmt: skip
+
+
+def nothing_made(refused: list[dict], unreachable: list[dict]) -> str:
+    """Why no hole got a trajectory, in one line: how many were refused for which check, and the first reason."""
+    if not refused:
+        return (
+            f"no trajectory made: all {len(unreachable)} holes are unreachable ({unreachable[0]['reason']})"
+        )
+    kinds = Counter(r["reason"].split(":")[0] for r in refused)  # position, speed, acceleration
+    counts = ", ".join(f"{n} {kind}" for kind, n in kinds.most_common())
+    skipped = f" ({len(unreachable)} more unreachable)" if unreachable else ""
+    first = refused[0]
+    return (
+        f"no trajectory made: all {len(refused)} holes refused{skipped} ({counts}); hole {first['hole_id']}: "
+        f"{first['reason']}"
+    )
 
 
 def holes_for(model, options: GenerateOptions) -> Holes:
@@ -184,6 +201,8 @@ def generate_holes(
                 npz.add(holes.hole_id[idx[kept]], Q[kept], Qd[kept])
             if task is not None:
                 progress.advance(task, len(idx))
+        if not entries:  # nothing to execute: an error, not an empty grid that exits 0
+            raise DataError(model_path, nothing_made(refused, plan.unreachable))
         if npz is not None:
             npz.close()
         notes = []
@@ -271,9 +290,10 @@ def _summary(out_dir, holes: Holes, rows, refused, unreachable, figures, notes) 
         per.append({
             "radius_mm": float(r_mm), "holes": len(ids), "generated": len(made),
             "refused": sum(i in ref_ids for i in ids), "unreachable": sum(i in unr_ids for i in ids),
-            "max_speed_deg_s": float(np.degrees(max((m["max_speed_rad_s"] for m in made), default=0.0))),
-            "max_goal_error_mm": 1000 * max((m["goal_error_m"] for m in made), default=0.0),
-            "max_axis_deviation_mm": 1000 * max((m["axis_deviation_m"] for m in made), default=0.0),
+            # None where no trajectory was made at that radius (not a 0 that reads as a perfect one)
+            "max_speed_deg_s": float(np.degrees(max(m["max_speed_rad_s"] for m in made))) if made else None,
+            "max_goal_error_mm": 1000 * max(m["goal_error_m"] for m in made) if made else None,
+            "max_axis_deviation_mm": 1000 * max(m["axis_deviation_m"] for m in made) if made else None,
         })  # fmt: skip
     return {
         "out": str(out_dir), "generated": len(rows), "holes": len(holes), "per_radius": per,

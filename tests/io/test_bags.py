@@ -765,3 +765,14 @@ def test_a_bag_of_two_messages_is_too_short_not_non_overlapping(tmp_path: Path, 
     with pytest.raises(DataError, match=r"too short: /joint_states lasts 0\.008 s \(2 samples\)") as info:
         resample(read_recording(path))
     assert "overlap" not in str(info.value) and "\n" not in str(info.value)
+
+
+def test_joints_in_degrees_are_refused_naming_the_bag(tmp_path: Path) -> None:
+    # the demonstration CSV's ±2π rule held only when fit read convert's output (naming that CSV, not the bag)
+    tj, q, qd, tw, w = _arrays()
+    path = write_demo_bag(tmp_path / "deg.bag", tj, np.degrees(q), qd, tw, w, storage="ros1")
+    with pytest.raises(
+        DataError, match=r"/joint_states: \w+ at [-\d.]+ rad at t=[\d.]+ s exceeds 2\*pi: looks like degrees"
+    ) as err:
+        resample(read_recording(path))
+    assert err.value.path == str(path)

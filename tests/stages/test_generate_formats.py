@@ -156,3 +156,31 @@ def test_format_applies_to_hole_grids_only(tmp_path):
     assert invoke("fit", tmp_path / "s.csv", "--out", tmp_path / "m.json", "--space", "raw").exit_code == 0
     r = invoke("generate", tmp_path / "m.json", "--out", tmp_path / "o", "--format", "npz")
     assert r.exit_code == 1 and "applies to hole grids" in r.stderr and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz"])
+def test_a_grid_where_every_hole_is_refused_is_an_error(tmp_path, pipeline, fmt):
+    # 0.3 s for the thesis's ~10 s movement: every joint trajectory breaks the speed limit. It used to exit 0
+    # with "0 trajectories" (and an empty NPZ), which a batch job takes for success.
+    out = tmp_path / "holes"
+    r = invoke("generate", pipeline["model"], "--out", out, "--tau", "0.3", "--format", fmt, "--no-plots")
+    line = r.stderr.strip()
+    assert r.exit_code == 1 and "\n" not in line, r.stderr
+    assert line.startswith(
+        f"error: {pipeline['model']}: no trajectory made: all 40 holes refused (40 speed); hole "
+    )
+    assert not out.exists()
+
+
+def test_a_radius_without_trajectories_shows_no_numbers(tmp_path, pipeline):
+    out = tmp_path / "holes"
+    r = invoke("generate", pipeline["model"], "--out", out, "--radii", "30,2000", "--per-circle", "2",
+               "--skip-unreachable", "--no-plots")  # fmt: skip
+    assert r.exit_code == 0, r.stderr
+    rows = {
+        line.split()[0]: line.split()
+        for line in r.stderr.splitlines()
+        if line.split()[:1] in (["30"], ["2000"])
+    }
+    assert rows["2000"] == ["2000", "2", "0", "0", "2", "–", "–", "–"]  # not 0.0 (a perfect trajectory)
+    assert "–" not in rows["30"]
