@@ -144,6 +144,13 @@ def main() -> None:
     try:
         cli(prog_name="dmpctl")
     except SystemExit as exc:
+        rtde = sys.modules.get("dmpctl.drivers.rtde")
+        if rtde is not None and rtde.calls_in_flight():
+            # a ur_rtde call abandoned after its timeout still runs in C++: finalizing the interpreter would
+            # destroy the interfaces it uses (a crash, exit -11, instead of the one-line error already out)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code if isinstance(exc.code, int) else 1)
         if _INTERRUPTED.is_set():
             # Ctrl-C or SIGTERM: the command's own clean-up has run (workers terminated, every output whole or
             # absent, the lock released) and its message is out. End here: the interpreter's exit would still

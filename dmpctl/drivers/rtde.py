@@ -41,6 +41,7 @@ import importlib
 import threading
 import time
 import types
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -107,6 +108,25 @@ def _quietly(call: Callable[[], Any]) -> None:
         call()
 
 
+#: Helper threads making a ur_rtde call, which a timeout may abandon inside ur_rtde's C++ (GIL released).
+_NATIVE_CALLS: weakref.WeakSet[threading.Thread] = weakref.WeakSet()
+
+
+def native_call_thread(target: Callable[[], Any], name: str) -> threading.Thread:
+    """A daemon thread for one ur_rtde call, counted by :func:`calls_in_flight` while it runs."""
+    th = threading.Thread(target=target, daemon=True, name=name)
+    _NATIVE_CALLS.add(th)
+    return th
+
+
+def calls_in_flight() -> bool:
+    """Whether a ur_rtde call abandoned on a helper thread still runs. The process must then end without
+    finalizing the interpreter (:func:`dmpctl.cli.main`): tearing down the interfaces under a C++ call that
+    is still using them crashes the process (a fresh-clone CI run saw exit -11, SIGSEGV, after the
+    controller was killed mid-run and servoStop was left waiting for it)."""
+    return any(th.is_alive() for th in list(_NATIVE_CALLS))
+
+
 def _bounded(call: Callable[[], Any], timeout: float) -> tuple[bool, Any]:
     """(finished, result) of ``call`` run on a daemon thread for at most ``timeout`` seconds."""
     out: list[Any] = []
@@ -115,7 +135,7 @@ def _bounded(call: Callable[[], Any], timeout: float) -> tuple[bool, Any]:
         with contextlib.suppress(Exception):
             out.append(call())
 
-    th = threading.Thread(target=run, daemon=True, name="dmpctl-rtde-stop")
+    th = native_call_thread(run, "dmpctl-rtde-stop")
     th.start()
     th.join(timeout)
     return (not th.is_alive()), (out[0] if out else None)
@@ -378,7 +398,7 @@ class RTDEDriver:
     def _disconnect(self) -> None:
         """Both interfaces at once: ur_rtde's disconnect waits half a second inside each (bounded)."""
         calls = [iface.disconnect for iface in (self._ctl, self._rcv) if iface is not None]
-        threads = [threading.Thread(target=_quietly, args=(c,), daemon=True) for c in calls]
+        threads = [native_call_thread(lambda c=c: _quietly(c), "dmpctl-rtde-disconnect") for c in calls]
         for th in threads:
             th.start()
         end = time.monotonic() + STOP_TIMEOUT_S
@@ -402,7 +422,7 @@ class RTDEDriver:
         stream or ``timeout`` ends the wait (RobotFault; the helper thread is abandoned inside ur_rtde).
         """
         box: list[Any] = []
-        th = threading.Thread(target=lambda: box.append(call()), daemon=True, name=f"dmpctl-{name}")
+        th = native_call_thread(lambda: box.append(call()), f"dmpctl-{name}")
         th.start()
         end = time.monotonic() + timeout
         while th.is_alive():

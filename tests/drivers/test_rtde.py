@@ -8,6 +8,8 @@ each run takes a few seconds of real time: the emulator's clock is the wall cloc
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -256,3 +258,35 @@ def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_di
     )  # in without pressing on the chamfer
     tip = _tip_at_end(tmp_path / "replay" / "positional" / "hole_1.csv", robot)
     assert np.hypot(*(tip[:2] - true_rim[:2])) <= 0.0009  # in the true hole, within its clearance
+
+
+# A command whose ur_rtde call was abandoned after its timeout (the controller died and servoStop waits for it)
+# must end without finalizing the interpreter, which would destroy the interfaces under the running C++ call:
+# a fresh-clone CI run saw exit -11 (SIGSEGV) after test_rtde_cli's controller kill. A sleeping call stands
+# in for the stuck one; an atexit handler shows whether the interpreter was finalized.
+_ABANDONED = (
+    "import atexit, sys, time\n"
+    "import dmpctl.drivers.rtde as rtde\n"
+    "import dmpctl.stages.generate as stage\n"
+    "from dmpctl.cli import main\n"
+    "from dmpctl.errors import DmpctlError\n"
+    "atexit.register(lambda: print('finalized', file=sys.stderr))\n"
+    "call_s = float(sys.argv[1])\n"
+    "def lost(*args, **kwargs):\n"
+    "    rtde._bounded(lambda: time.sleep(call_s), 0.05)\n"
+    "    raise DmpctlError('lost the connection to the UR')\n"
+    "stage.generate = lost\n"
+    "sys.argv = ['dmpctl', 'generate', sys.argv[2], '--out', sys.argv[3]]\n"
+    "main()\n"
+)
+
+
+@pytest.mark.parametrize(("call_s", "finalized"), [(60.0, False), (0.0, True)])
+def test_an_abandoned_ur_rtde_call_ends_the_process_without_finalizing(tmp_path, call_s, finalized):
+    model = tmp_path / "model.json"
+    model.write_text("{}")
+    proc = subprocess.run([sys.executable, "-c", _ABANDONED, str(call_s), str(model), str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=30)  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and lines[0] == "error: lost the connection to the UR", proc.stderr
+    assert ("finalized" in lines) is finalized  # a finished call: the ordinary exit

@@ -8,6 +8,7 @@ in remote control: exit 1, one ``error:`` line naming the cause, no traceback, t
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -36,8 +37,10 @@ DMPCTL = str(Path(sys.executable).with_name("dmpctl"))  # the console script of 
 def run(*args: object) -> tuple[int, str, str]:
     """dmpctl as a user runs it: its own process (a controller that vanished can leave ur_rtde threads
     waiting inside the library; they end with the process, as they do for a user)."""
+    # faulthandler: a crash in the C++ library prints every thread's Python stack to the captured stderr
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
     proc = subprocess.run([DMPCTL, *map(str, args)], capture_output=True, text=True, timeout=180,
-                          stdin=subprocess.DEVNULL)  # fmt: skip
+                          stdin=subprocess.DEVNULL, env=env)  # fmt: skip
     return proc.returncode, proc.stdout, proc.stderr
 
 
