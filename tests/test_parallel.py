@@ -3,6 +3,7 @@ pool), and one that keeps dying ends the run with one clear error."""
 
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -79,7 +80,14 @@ def test_an_interrupted_pool_is_gone_when_the_interrupt_propagates():
     def stop(i: int, result: int) -> None:
         raise KeyboardInterrupt
 
-    with pytest.raises(KeyboardInterrupt):
+    interrupted = False
+    try:
         run_pool(slow_square, list(range(20)), stop, 2)
+    except KeyboardInterrupt:  # not pytest.raises: its traceback would keep the pool's frames alive
+        interrupted = True
+    assert interrupted
     assert [t.name for t in threading.enumerate() if t not in threads and not t.daemon] == []
+    # nothing of the pool is held any more: its queues are garbage (possibly in reference cycles, freed by the
+    # collector; at exit, multiprocessing's finalizers on this thread), their semaphores unlinked with them
+    gc.collect()
     assert set(_semaphores_to_unlink()) <= semaphores
