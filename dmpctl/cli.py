@@ -15,7 +15,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NoReturn
 
 # One BLAS thread unless the user says otherwise (read when numpy loads, so before any command imports it).
 # The work here is many small matrix products (forward kinematics of thousands of configurations, DMP
@@ -140,6 +140,13 @@ def cli(debug: bool) -> None:
     """
 
 
+def _end_now(exc: SystemExit) -> NoReturn:
+    """End the process with ``exc``'s code at once, its output flushed, without finalizing the interpreter."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(exc.code if isinstance(exc.code, int) else 1)
+
+
 def main() -> None:
     try:
         cli(prog_name="dmpctl")
@@ -148,9 +155,7 @@ def main() -> None:
         if rtde is not None and rtde.calls_in_flight():
             # a ur_rtde call abandoned after its timeout still runs in C++: finalizing the interpreter would
             # destroy the interfaces it uses (a crash, exit -11, instead of the one-line error already out)
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(exc.code if isinstance(exc.code, int) else 1)
+            _end_now(exc)
         if _INTERRUPTED.is_set():
             # Ctrl-C or SIGTERM: the command's own clean-up has run (workers terminated, every output whole or
             # absent, the lock released) and its message is out. End here: the interpreter's exit would still
@@ -163,9 +168,7 @@ def main() -> None:
                 from multiprocessing import util
 
                 util._run_finalizers(0)
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(exc.code if isinstance(exc.code, int) else 1)
+            _end_now(exc)
         raise
     finally:
         # The process ends here: spare the interpreter its last full collection over every object of the

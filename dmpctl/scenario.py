@@ -17,6 +17,18 @@ UR_JOINTS: tuple[str, ...] = (
     "wrist_3_joint",
 )
 
+#: UR joints turn at most ±2π [rad]: a larger value in a recording is degrees (or another robot's).
+JOINT_RANGE_RAD = 2 * np.pi
+#: What a joint value beyond JOINT_RANGE_RAD is called, by every reader.
+DEGREES_HINT = "exceeds 2*pi: looks like degrees, expected radians"
+
+
+def beyond_joint_range(q: np.ndarray) -> tuple[int, ...] | None:
+    """Index of the first joint value beyond ±JOINT_RANGE_RAD (row, or row and column), or None."""
+    big = np.abs(q) > JOINT_RANGE_RAD
+    return tuple(int(i) for i in np.argwhere(big)[0]) if big.any() else None
+
+
 # --- tool: FT300 on the flange, a gripper below it, the peg in the gripper ----------------------
 #: FT300 sensor frame relative to tool0: 41.5 mm along tool0 z, rotated +90 deg about z (Robotiq manual).
 FT_OFFSET_Z = 0.0415

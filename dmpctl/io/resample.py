@@ -52,7 +52,7 @@ from scipy.interpolate import CubicSpline
 from dmpctl.dmp.lie import make_continuous as continuous_quaternions
 from dmpctl.errors import DataError
 from dmpctl.io.bags import Recording
-from dmpctl.scenario import MAX_DEMO_SECONDS, RATE_HZ
+from dmpctl.scenario import DEGREES_HINT, MAX_DEMO_SECONDS, RATE_HZ, beyond_joint_range
 
 #: A joint more than this far from its rest pose [rad] means the robot is moving: 0.011°, ≈0.1 mm at the
 #: UR5's 0.5 m reach — small, so a slow final insertion is not cut short, and 20x the encoder noise.
@@ -98,13 +98,13 @@ def _finite(rec: Recording, role: str, values: np.ndarray, t: np.ndarray) -> Non
 def _radians(rec: Recording, q: np.ndarray, t: np.ndarray) -> None:
     """UR joints turn at most ±2π: a larger value is degrees, or another robot's (the demonstration CSV's
     rule, schemas/demonstration.schema.json, checked here on every recording so the bag is the one named)."""
-    big = np.abs(q) > 2 * np.pi
-    if big.any():
-        i, k = map(int, np.argwhere(big)[0])
+    big = beyond_joint_range(q)
+    if big is not None:
+        i, k = big
         raise DataError(
             rec.source,
             f"{rec.topics.get('joints', 'joints')}: {rec.joint_names[k]} at {q[i, k]:g} rad at t={t[i]:.3f} s "
-            "exceeds 2*pi: looks like degrees, expected radians",
+            f"{DEGREES_HINT}",
         )
 
 

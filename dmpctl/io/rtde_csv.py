@@ -42,7 +42,7 @@ from scipy.spatial.transform import Rotation
 
 from dmpctl.errors import DataError
 from dmpctl.io.bags import Recording
-from dmpctl.scenario import UR_JOINTS
+from dmpctl.scenario import DEGREES_HINT, UR_JOINTS, beyond_joint_range
 
 TIME = "timestamp"
 Q = [f"actual_q_{i}" for i in range(6)]
@@ -150,15 +150,10 @@ def read_rtde_csv(path: Path | str) -> Recording:
     if bad.any():
         r, k = map(int, np.argwhere(bad)[0])
         raise DataError(path, "non-finite value", row=rows[r][0], column=wanted[k])
-    big = np.abs(data[:, 1:7]) > 2 * np.pi  # UR joints turn at most ±2π: RTDE writes radians
-    if big.any():
-        r, k = map(int, np.argwhere(big)[0])
-        raise DataError(
-            path,
-            f"joint value {data[r, 1 + k]:g} exceeds 2*pi: looks like degrees, expected radians",
-            row=rows[r][0],
-            column=Q[k],
-        )
+    big = beyond_joint_range(data[:, 1:7])  # RTDE writes radians
+    if big is not None:
+        r, k = big
+        raise DataError(path, f"joint value {data[r, 1 + k]:g} {DEGREES_HINT}", row=rows[r][0], column=Q[k])
 
     data, rows = _drop_repeated_rows(path, data, rows, comma, notes)
     if len(rows) < 2:

@@ -13,7 +13,6 @@ hole files of 904 rows x 13 columns (``make bench``): pandas ``to_csv`` 0.47-0.5
 from __future__ import annotations
 
 import io
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -23,6 +22,7 @@ import numpy as np
 from dmpctl.errors import DataError
 from dmpctl.io.atomic import atomic_write_bytes
 from dmpctl.io.schema import load_schema
+from dmpctl.scenario import DEGREES_HINT, beyond_joint_range
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -168,15 +168,9 @@ def read_table(path: str | Path, schema_name: str) -> pd.DataFrame:
     for col in rules.get("radians", []):
         if col in num:
             q = num[col].to_numpy()
-            big = np.abs(q) > 2 * math.pi
-            if big.any():
-                i = int(np.argmax(big))
-                raise DataError(
-                    path,
-                    f"joint value {q[i]:g} exceeds 2*pi: looks like degrees, expected radians",
-                    row=i + 2,
-                    column=col,
-                )
+            big = beyond_joint_range(q)
+            if big is not None:
+                raise DataError(path, f"joint value {q[big[0]]:g} {DEGREES_HINT}", row=big[0] + 2, column=col)
     return num
 
 

@@ -50,31 +50,33 @@ def is_uniform(t: np.ndarray, rate_hz: float = RATE_HZ) -> bool:
     return abs(t[0]) < 1e-9 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-6)
 
 
+def _unit_hint(step: float) -> str:
+    """What a sample interval of ``step`` "seconds" says about the time column's real unit (a recorder samples
+    at 0.1 Hz to 100 kHz: in ms that is at most 1e4, in ns at least 1e4)."""
+    if step > 1e4:
+        return " (nanoseconds? divide by 1e9)"
+    return " (milliseconds? divide by 1e3)" if step > MAX_ROBOT_SAMPLE_S else ""
+
+
 def check_seconds(path: Path, t: np.ndarray, robot: bool = True) -> None:
     """Refuse a time column that cannot be seconds of one demonstration: it spans more than an hour, or (a
     robot's demonstration, recorded at tens of Hz or more) it has fewer than 1 / MAX_ROBOT_SAMPLE_S samples
     a second."""
     step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     if robot and step > MAX_ROBOT_SAMPLE_S:
-        unit = " (milliseconds? divide by 1e3)" if step < 1e3 else " (nanoseconds? divide by 1e9)"
         raise DataError(
             path,
             f"one sample every {step:.3g} s: a robot's demonstration is recorded at tens of Hz or more, t must "
-            f"be in seconds{unit}",
+            f"be in seconds{_unit_hint(step)}",
             column="t",
         )
     span = float(t[-1] - t[0])
     if span > MAX_DEMO_SECONDS:
-        step = span / (len(t) - 1)
-        unit = ""
-        if step > 1e5:
-            unit = " (nanoseconds? divide by 1e9)"
-        elif step > 1:
-            unit = " (milliseconds? divide by 1e3)"
+        mean_step = span / (len(t) - 1)
         raise DataError(
             path,
-            f"t spans {span:.4g} s over {len(t)} samples (one every {step:.3g} s), longer than the "
-            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{unit}",
+            f"t spans {span:.4g} s over {len(t)} samples (one every {mean_step:.3g} s), longer than the "
+            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{_unit_hint(mean_step)}",
             column="t",
         )
 
