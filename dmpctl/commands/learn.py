@@ -310,6 +310,8 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
                 "max q̇ °/s",
                 "goal err mm",
                 "off-axis mm",
+                "approach Δxy mm",
+                "Δz mm",
             ):
                 table.add_column(col, justify="right")
 
@@ -320,14 +322,19 @@ def generate(model_path, out_dir, radii, per_circle, holes_file, skip_unreachabl
                 table.add_row(
                     _fmt_r(r["radius_mm"]), str(r["holes"]), str(r["generated"]), str(r["refused"]),
                     str(r["unreachable"]), num(r["max_speed_deg_s"], ".1f"), num(r["max_goal_error_mm"], ".1e"),
-                    num(r["max_axis_deviation_mm"], ".2f"),
+                    num(r["max_axis_deviation_mm"], ".2f"), num(r.get("max_approach_horizontal_mm"), ".2f"),
+                    num(r.get("max_approach_vertical_mm"), "+.2f"),
                 )  # fmt: skip
             console.print(table)
+            from dmpctl.models.approach import APPROACH_WINDOW_M
             from dmpctl.stages.generate import APPROACH_HEIGHT
 
             console.print(
                 "off-axis: largest horizontal distance of the tool point from the hole axis over the last "
-                f"{APPROACH_HEIGHT * 1000:.0f} mm of the approach (a straight insertion has 0)."
+                f"{APPROACH_HEIGHT * 1000:.0f} mm of the approach (a straight insertion has 0). approach: "
+                "largest horizontal and vertical (signed, − below) distance from the demonstrated approach "
+                f"carried to the hole, over its last {APPROACH_WINDOW_M * 1000:.0f} mm of descent (0: the "
+                "approach keeps its shape)."
             )
             worst = max((r["max_axis_deviation_mm"] or 0.0 for r in s["per_radius"]), default=0.0)
             if worst > OFF_AXIS_WARN_MM:

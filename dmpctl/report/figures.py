@@ -99,14 +99,19 @@ def plot_generated(
     holes: np.ndarray,
     taught: np.ndarray,
     title: str,
+    approach: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> Path:
-    """Generated trajectories per radius (thesis Fig. 4.7): top view of the tool path and height over time.
+    """Generated trajectories per radius (thesis Fig. 4.7): top view of the tool path and height over time,
+    and, given ``approach``, each path's height against the demonstrated approach carried to its hole.
 
-    ``tool_paths[i]`` is the (T, 3) tool-point path of hole i [m]; ``holes`` (H, 3) their targets.
+    ``tool_paths[i]`` is the (T, 3) tool-point path of hole i [m]; ``holes`` (H, 3) their targets;
+    ``approach[i]`` (t, dz) [s, m] hole i's vertical deviation over the approach window.
     """
     radii_mm = np.asarray(radii_mm, dtype=float)
     groups = sorted(set(np.round(radii_mm, 6)))
-    fig, (ax_top, ax_z) = plt.subplots(1, 2, figsize=(12, 5.2))
+    panels = 3 if approach else 2
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 5.2))
+    ax_top, ax_z = axes[0], axes[1]
     cmap = plt.cm.plasma(np.linspace(0.0, 0.85, max(len(groups), 1)))
     for g, r in enumerate(groups):
         idx = np.flatnonzero(np.isclose(radii_mm, r))
@@ -115,6 +120,8 @@ def plot_generated(
             label = f"r = {r:g} mm" if n == 0 else None
             ax_top.plot(p[:, 0], p[:, 1], color=cmap[g], lw=0.8, label=label)
             ax_z.plot(times, p[:, 2], color=cmap[g], lw=0.8, label=label)
+            if approach:
+                axes[2].plot(approach[i][0], approach[i][1] * 1000, color=cmap[g], lw=0.8, label=label)
         ax_top.scatter(holes[idx, 0] * 1000, holes[idx, 1] * 1000, color=cmap[g], s=14, zorder=3)
     ax_top.scatter(*(taught[:2] * 1000), marker="*", color="r", s=120, zorder=4, label="taught hole")
     ax_top.set_aspect("equal", adjustable="datalim")
@@ -127,6 +134,13 @@ def plot_generated(
     ax_z.set_ylabel("z [mm]")
     ax_z.set_title("tool height")
     ax_z.grid(alpha=0.3)
+    if approach:
+        axes[2].axhline(0.0, color="k", lw=0.8)
+        axes[2].set_xlabel("t [s]")
+        axes[2].set_ylabel("z − demonstrated approach at the hole [mm]")
+        axes[2].set_title("approach height against the demonstrated one (last 35 mm)")
+        axes[2].grid(alpha=0.3)
+        axes[2].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)

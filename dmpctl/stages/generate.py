@@ -23,6 +23,7 @@ from dmpctl.io.atomic import staged_dir
 from dmpctl.io.generated import NPZ_FILE, NpzTrajectoryWriter, hole_csv
 from dmpctl.io.model import load_model
 from dmpctl.io.tables import csv_bytes
+from dmpctl.models.approach import ApproachReference
 from dmpctl.models.base import GenerateOptions, Model, Trajectory
 from dmpctl.scenario import GRID_PER_CIRCLE, GRID_RADII_MM
 from dmpctl.stages.holes import Holes, hole_grid, read_holes
@@ -103,23 +104,38 @@ def axis_deviation(path: np.ndarray, goal: np.ndarray, height: float = APPROACH_
     return float(np.linalg.norm(final[:, :2] - goal[:2], axis=1).max())
 
 
+def tool_points(robot, Q: np.ndarray) -> np.ndarray:
+    """Tool points (k, T, 3) of joint paths Q (k, T, n), by the UR's DH chain where there is one
+    (:meth:`UrGeometry.tcp_positions`, 6x faster than the general chain)."""
+    k, T, n = Q.shape
+    flat = Q.reshape(-1, n)
+    P = robot.ur.tcp_positions(flat, robot.tcp) if robot.ur is not None else robot.fk_batch(flat)[0]
+    return P.reshape(k, T, 3)
+
+
+def approach_reference(model: Model, robot, options: GenerateOptions, path: Path) -> ApproachReference | None:
+    """The demonstrated approach: the model's own trajectory to the taught hole (None if it cannot reach it)."""
+    hole = model.taught.hole
+    one = Holes(np.array([-1]), np.zeros(1), np.zeros(1), *(np.array([v]) for v in hole))
+    for _, Q, _ in model.plan_holes(one, robot, options, path).chunks():
+        return ApproachReference.from_path(tool_points(robot, Q[:1])[0], hole)
+    return None
+
+
 def final_approach(robot, Q: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool point at the end and :func:`axis_deviation` of each joint trajectory Q (k, T, n) to ``goals`` (k, 3).
 
     Forward kinematics of only the last samples, doubled until they reach above the final approach (the
-    result equals axis_deviation of the whole path; each round adds only the samples before the last), by
-    the UR's DH chain where there is one (:meth:`UrGeometry.tcp_positions`, 6x faster than the general chain).
+    result equals axis_deviation of the whole path; each round adds only the samples before the last).
     """
     k, T, n = Q.shape
-    ur = robot.ur
-    tcp = (lambda X: ur.tcp_positions(X, robot.tcp)) if ur is not None else (lambda X: robot.fk_batch(X)[0])
     end = np.empty((k, 3))
     dev = np.empty(k)
     todo = np.arange(k)
     tail, w = np.empty((k, 0, 3)), 0  # tool points of the last w samples of the holes still to do
     while todo.size:
         w_next = min(T, max(128, 2 * w))
-        more = tcp(Q[todo, T - w_next : T - w].reshape(-1, n)).reshape(len(todo), w_next - w, 3)
+        more = tool_points(robot, Q[todo, T - w_next : T - w])
         tail, w = np.concatenate([more, tail], axis=1), w_next
         above = tail[:, 0, 2] > goals[todo, 2] + APPROACH_HEIGHT
         done = above | (w == T)
@@ -143,6 +159,7 @@ def generate_holes(
     holes = holes_for(model, options)
     P = holes.positions
     plan = model.plan_holes(holes, robot, options, model_path)
+    reference = approach_reference(model, robot, options, model_path)
     field, corrected = None, {}
     if options.corrections:
         from dataclasses import replace
@@ -173,6 +190,9 @@ def generate_holes(
                 [corrected.get(int(i), {}).get("correction_mm", np.zeros(3)) for i in idx]
             ).reshape(len(idx), 3)
             tool_end, deviation = final_approach(robot, Q, target)
+            if reference is not None:  # the approach against the demonstrated one carried to the target
+                window = reference.window(len(t))
+                approach = reference.deviation(tool_points(robot, Q[:, window]), target, len(t))
             kept = []
             for k, i in enumerate(idx):
                 hole_id = int(holes.hole_id[i])
@@ -195,8 +215,11 @@ def generate_holes(
                     "axis_deviation_m": float(deviation[k]), "q_goal": Q[k, -1].tolist(),
                     **corrected.get(int(i), {}),
                 }  # fmt: skip
+                if reference is not None:
+                    entries[int(i)]["approach_horizontal_m"] = float(approach[k, 0])
+                    entries[int(i)]["approach_vertical_m"] = float(approach[k, 1])
                 if options.plots and i % draw_every == 0:
-                    figure_paths[int(i)] = robot.fk_batch(Q[k])[0]
+                    figure_paths[int(i)] = robot.fk_batch(Q[k])[0], target[k]
             if npz is not None and kept:
                 npz.add(holes.hole_id[idx[kept]], Q[kept], Qd[kept])
             if task is not None:
@@ -258,15 +281,26 @@ def generate_holes(
 
             shown = sorted(figure_paths)
             of = f"{len(shown)} of {len(rows)}" if len(shown) < len(rows) else f"{len(rows)}"
+            approach = None
+            if reference is not None:
+                window = reference.window(len(t))
+                approach = [
+                    (
+                        t[window],
+                        reference.deviation_curve(figure_paths[i][0][window], figure_paths[i][1], len(t)),
+                    )
+                    for i in shown
+                ]
             figures.append(
                 plot_generated(
                     stage / "generated.png",
-                    [figure_paths[i] for i in shown],
+                    [figure_paths[i][0] for i in shown],
                     t,
                     holes.radius_mm[shown],
                     P[shown],
                     model.taught.goal_position,
                     f"Generated trajectories per radius ({of} holes, {model.space}-space model)",
+                    approach,
                 )  # fmt: skip
             )
     summary = _summary(out_dir, holes, rows, refused, plan.unreachable, figures, notes)
@@ -294,12 +328,26 @@ def _summary(out_dir, holes: Holes, rows, refused, unreachable, figures, notes) 
             "max_speed_deg_s": float(np.degrees(max(m["max_speed_rad_s"] for m in made))) if made else None,
             "max_goal_error_mm": 1000 * max(m["goal_error_m"] for m in made) if made else None,
             "max_axis_deviation_mm": 1000 * max(m["axis_deviation_m"] for m in made) if made else None,
+            **_approach_extremes(made),
         })  # fmt: skip
     return {
         "out": str(out_dir), "generated": len(rows), "holes": len(holes), "per_radius": per,
         "refused": refused, "unreachable": unreachable, "notes": notes,
         "figures": [str(Path(out_dir) / Path(f).name) for f in figures],
     }  # fmt: skip
+
+
+def _approach_extremes(made: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The largest approach deviations [mm] of the trajectories ``made`` at one radius (None: none measured);
+    the vertical one signed (negative: below the demonstrated approach carried to the hole)."""
+    measured = [m for m in made if "approach_vertical_m" in m]
+    if not measured:
+        return {"max_approach_horizontal_mm": None, "max_approach_vertical_mm": None}
+    vertical = max((m["approach_vertical_m"] for m in measured), key=abs)
+    return {
+        "max_approach_horizontal_mm": 1000 * max(m["approach_horizontal_m"] for m in measured),
+        "max_approach_vertical_mm": 1000 * vertical,
+    }
 
 
 def _provenance(options: GenerateOptions) -> dict[str, str]:

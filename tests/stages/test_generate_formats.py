@@ -182,5 +182,16 @@ def test_a_radius_without_trajectories_shows_no_numbers(tmp_path, pipeline):
         for line in r.stderr.splitlines()
         if line.split()[:1] in (["30"], ["2000"])
     }
-    assert rows["2000"] == ["2000", "2", "0", "0", "2", "–", "–", "–"]  # not 0.0 (a perfect trajectory)
+    assert rows["2000"] == [
+        "2000",
+        "2",
+        "0",
+        "0",
+        "2",
+        "–",
+        "–",
+        "–",
+        "–",
+        "–",
+    ]  # not 0.0 (a perfect trajectory)
     assert "–" not in rows["30"]

@@ -1,0 +1,107 @@
+"""generate's approach deviation (horizontal and vertical, against the demonstrated approach carried to each hole)
+against the closed form of a DMP's response to a goal moved by dz, and against zero where the chain is exact."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from click.testing import CliRunner
+
+from dmpctl.cli import cli
+from dmpctl.io.schema import read_json
+from dmpctl.io.tables import read_table
+from dmpctl.models.approach import APPROACH_WINDOW_M
+from dmpctl.robot.model import RobotModel
+from dmpctl.scenario import UR_JOINTS
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def test_task_chain_vertical_deviation_is_the_attractors_lag_at_another_height(tmp_path, pipeline):
+    model_path = tmp_path / "task.json"
+    fit = invoke(
+        "fit", *sorted(pipeline["task"].glob("*.csv")), "--out", model_path, "--space", "task", "--no-plots"
+    )
+    assert fit.exit_code == 0, fit.output
+    doc = json.loads(model_path.read_text())
+    taught = np.array(doc["taught"]["goal_position"], dtype=float)
+    taught[2] = np.mean(doc["taught"]["demo_goal_z"])  # the taught hole: the mean demonstrated goal height
+    dz = 0.05
+    holes = {
+        1: taught,  # the taught hole itself: the reference
+        2: taught + [0.06, 0.0, 0.0],  # 60 mm aside at the taught height: the shape is kept exactly
+        3: taught + [0.0, 0.0, dz],  # 50 mm higher: the attractor lags behind the carried approach
+        4: taught + [0.0, 0.0, -dz],
+    }
+    rows = ["hole_id,x,y,z"] + [
+        f"{h},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for h, p in holes.items()
+    ]
+    (tmp_path / "holes.csv").write_text("\n".join(rows) + "\n")
+    gen = invoke(
+        "generate", model_path, "--out", tmp_path / "g", "--holes", tmp_path / "holes.csv", "--no-plots"
+    )
+    assert gen.exit_code == 0, gen.output
+    entries = {
+        e["hole_id"]: e for e in read_json(tmp_path / "g" / "manifest.json", "manifest")["trajectories"]
+    }
+
+    # the reference path by Pinocchio's FK of the taught hole's written trajectory (generate uses the DH chain)
+    robot = RobotModel.load()
+    traj = read_table(tmp_path / "g" / entries[1]["file"], "trajectory")
+    p_ref = robot.fk_batch(traj[list(UR_JOINTS)].to_numpy())[0]
+    t = traj["t"].to_numpy()
+    t_s = t[
+        np.flatnonzero(p_ref[:, 2] > p_ref[-1, 2] + APPROACH_WINDOW_M)[-1] + 1
+    ]  # the window's first sample
+    fm, tau = doc["dmps"]["task"]["formulation"], doc["dmps"]["task"]["tau"]
+    w = np.sqrt(fm["alpha_z"] * fm["beta_z"]) / tau
+    lag = dz * (1 + w * t_s) * np.exp(-w * t_s)  # DESIGN.md §3: y - (y_ref + dz) = -dz (1 + w t) e^(-w t)
+    assert lag > 2e-5  # the case has a vertical answer to find (here ~50 µm)
+
+    for h in (1, 2):
+        assert abs(entries[h]["approach_vertical_m"]) < 1e-7
+    assert entries[1]["approach_horizontal_m"] < 1e-7
+    # the lateral offset leaves only the attractor's own lag in x, largest at the window's start as well
+    assert abs(entries[2]["approach_horizontal_m"] - 0.06 * (1 + w * t_s) * np.exp(-w * t_s)) < 1e-8
+    assert abs(entries[3]["approach_vertical_m"] - -lag) < 1e-8  # below the carried approach: negative
+    assert abs(entries[4]["approach_vertical_m"] - lag) < 1e-8
+    for h in (3, 4):
+        assert entries[h]["approach_horizontal_m"] < 1e-8
+
+
+def test_joint_chain_deviation_equals_a_recomputation_by_pinocchio(tmp_path, pipeline):
+    """The thesis's joint chain warps the approach (Fig. 4.7); generate's figures equal the deviation recomputed
+    from the written trajectories with Pinocchio's FK (generate uses the DH chain), at the taught hole 0."""
+    doc = json.loads(pipeline["model"].read_text())
+    taught = np.array(doc["taught"]["goal_position"], dtype=float)
+    taught[2] = np.mean(doc["taught"]["demo_goal_z"])
+    angles = np.deg2rad([0.0, 90.0, 180.0, 270.0])
+    holes = [taught] + [taught + 0.15 * np.array([np.cos(a), np.sin(a), 0.0]) for a in angles]
+    rows = ["hole_id,x,y,z"] + [
+        f"{h},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for h, p in enumerate(holes, 1)
+    ]
+    (tmp_path / "holes.csv").write_text("\n".join(rows) + "\n")
+    gen = invoke("generate", pipeline["model"], "--out", tmp_path / "g", "--holes", tmp_path / "holes.csv",
+                 "--no-plots")  # fmt: skip
+    assert gen.exit_code == 0, gen.output
+    entries = {
+        e["hole_id"]: e for e in read_json(tmp_path / "g" / "manifest.json", "manifest")["trajectories"]
+    }
+    robot = RobotModel.load()
+    paths = {
+        h: robot.fk_batch(read_table(tmp_path / "g" / e["file"], "trajectory")[list(UR_JOINTS)].to_numpy())[0]
+        for h, e in entries.items()
+    }
+    ref = paths[1]
+    start = np.flatnonzero(ref[:, 2] > ref[-1, 2] + APPROACH_WINDOW_M)[-1] + 1
+    assert abs(entries[1]["approach_vertical_m"]) < 1e-6 and entries[1]["approach_horizontal_m"] < 1e-6
+    for h in range(2, 6):
+        d = paths[h][start:] - (ref[start:] + holes[h - 1] - holes[0])
+        vertical = d[np.abs(d[:, 2]).argmax(), 2]
+        assert abs(entries[h]["approach_vertical_m"] - vertical) < 1e-6
+        assert abs(entries[h]["approach_horizontal_m"] - np.linalg.norm(d[:, :2], axis=1).max()) < 1e-6
+    # the warp this measures is there: millimetres at 150 mm, on opposite sides for opposite holes
+    assert max(abs(entries[h]["approach_vertical_m"]) for h in range(2, 6)) > 1e-3
