@@ -7,7 +7,7 @@ DEMO := build/demo
 # offscreen rendering of the MuJoCo scene (EGL through Mesa's software renderer)
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 
-.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test lint format bench fixtures clean
+.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test test-fast docs lint format bench fixtures clean
 
 install: $(STAMP)
 
@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	# ur: ur_rtde 1.6.5, so the tests run the real client against the controller emulator (optional for users);
-	# ray: so the tests run dmpctl sweep --backend ray (optional for users)
-	$(BIN)/python -m pip install -q -e '.[test,bench,ur,ray]'
+	# ray: so the tests run dmpctl sweep --backend ray (optional for users); docs: so make test builds the site
+	$(BIN)/python -m pip install -q -e '.[test,bench,ur,ray,docs]'
 	touch $(STAMP)
 
 # apt only when a package is missing (and only where apt exists: elsewhere rendering reports it is unavailable)
@@ -44,8 +44,16 @@ format: install
 	$(BIN)/ruff format dmpctl tests bench fixtures
 	$(BIN)/ruff check --fix dmpctl tests bench fixtures
 
-test: install lint browser
+# the documentation site (docs/, mkdocs.yml) into build/site; --strict: a broken link or a missing page fails
+docs: install
+	$(BIN)/mkdocs build --strict --quiet
+
+test: install lint browser docs
 	$(BIN)/python -m pytest
+
+# everything but the tests that run the UR controller emulator in real time (marker `realtime`)
+test-fast: install lint docs
+	$(BIN)/python -m pytest -m "not realtime"
 
 bench: install
 	$(BIN)/python bench/run.py

@@ -31,6 +31,7 @@ def _stamp(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
+@pytest.mark.realtime
 def test_bag_holds_controller_samples_in_the_drivers_conventions(tmp_path):
     with emulator() as emu:
         (bag,) = record_rtde(emu.host, tmp_path, input_fn=lambda _p: "", duration_s=0.5)
@@ -54,6 +55,7 @@ def test_bag_holds_controller_samples_in_the_drivers_conventions(tmp_path):
     assert np.ptp(q[:, 0]) > 0.01 and np.ptp(q[:, 1:], axis=0).max() < 1e-12
 
 
+@pytest.mark.realtime
 def test_enter_ends_each_demo_and_a_new_session_appends(tmp_path):
     presses = threading.Semaphore(0)
 
@@ -81,6 +83,7 @@ def sigint_raises():
     signal.signal(signal.SIGINT, old)
 
 
+@pytest.mark.realtime
 def test_ctrl_c_mid_demo_keeps_a_finalised_bag(tmp_path, sigint_raises):
     def ctrl_c_later(prompt: str) -> str:
         if prompt.startswith("Recording"):

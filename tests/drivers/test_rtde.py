@@ -76,6 +76,7 @@ def gen_dir(tmp_path_factory, robot):
     return path
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("eseries", [False, True], ids=["cb3", "e-series"])
 def test_driver_connects_reads_and_streams_at_the_controller_rate(robot, eseries):
     """The CB3 with its receive stream 0.1 s behind (a busy host): the loop's tare, right after the driver's
@@ -115,6 +116,7 @@ def test_unreachable_controller_is_one_line():
     assert "\n" not in msg and "127.3.2.1" in msg
 
 
+@pytest.mark.realtime
 def test_not_in_remote_control_is_refused_before_anything_moves():
     with emulator("--eseries", "--local-control") as emu, pytest.raises(RobotConnectionError) as info:
         RTDEDriver(emu.host)
@@ -122,6 +124,7 @@ def test_not_in_remote_control_is_refused_before_anything_moves():
     assert not any("program started" in line for line in emu.lines)
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("strategy", ["positional"])  # hybrid: test_rtde_cli.py, through the CLI
 def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy):
     """With the receive interface's stream 0.1 s behind the control interface's (a busy host): after the
@@ -141,6 +144,7 @@ def test_execute_with_approach_logs_each_hole(gen_dir, tmp_path, robot, strategy
     assert log.shape[0] > 10 + 100 * T_INSERT + 140  # tare + the insertion + the 1.5 s settle at 100 Hz
 
 
+@pytest.mark.realtime
 def test_execute_refuses_a_start_off_the_trajectory_without_approach(gen_dir, tmp_path, robot):
     q_away = insertion(robot, RIM)[1][0] + np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
     with emulator(opt("q0", q_away)) as emu, pytest.raises(DmpctlError, match="start"):
@@ -149,6 +153,7 @@ def test_execute_refuses_a_start_off_the_trajectory_without_approach(gen_dir, tm
     assert doc["stop"] == "start_pose" and not doc["success"]
 
 
+@pytest.mark.realtime
 def test_hybrid_inserts_where_positional_stops_at_the_force_limit(gen_dir, tmp_path, robot):
     """The hole 1.3 mm off the plan (beyond the 0.9 mm clearance, on the 1 mm chamfer): position control
     presses on the chamfer until the loop's force guard stops it; hybrid control slides along the chamfer's
@@ -177,6 +182,7 @@ def test_hybrid_inserts_where_positional_stops_at_the_force_limit(gen_dir, tmp_p
     assert true_rim[2] - tip[2] == pytest.approx(0.02, abs=1e-3)
 
 
+@pytest.mark.realtime
 def test_search_finds_a_hole_beyond_the_chamfer_over_rtde(tmp_path, robot):
     """3 mm off the plan (beyond clearance + chamfer, 1.9 mm): the peg lands on the flat top, where no force
     points to the hole. Position control presses until the force guard stops it; the search strategy
@@ -215,6 +221,7 @@ def _tip_at_end(csv, robot: RobotModel) -> np.ndarray:
     return robot.fk(last[[header.index(f"q_meas_{j}") for j in robot.joint_names]])[0]
 
 
+@pytest.mark.realtime
 def test_ilc_learns_the_hole_and_position_control_replays_what_it_learned(gen_dir, tmp_path, robot):
     """The hole 1.5 mm off the plan, on the chamfer, where position control stops at the force limit (as in the
     test above, at 1.3 mm). ILC over RTDE: three attempts, the robot back at the start between them (straight

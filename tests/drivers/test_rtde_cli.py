@@ -76,6 +76,7 @@ def start_q(gen: Path) -> np.ndarray:
     return df.iloc[0, 1:7].to_numpy(dtype=float)
 
 
+@pytest.mark.realtime
 def test_record_duration_then_convert_reads_the_emulated_motion(tmp_path):
     bags, task = tmp_path / "bags", tmp_path / "task"
     q0 = np.array([0.3, -1.4, 1.5, -1.67, -1.5708, 0.2])
@@ -104,6 +105,7 @@ def test_record_duration_then_convert_reads_the_emulated_motion(tmp_path):
     assert residual.min() < 1e-4, residual.min()
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("strategy", ["hybrid"])
 def test_execute_cli_runs_a_strategy_and_logs_it(gen, tmp_path, strategy):
     runs = tmp_path / "runs"
@@ -148,6 +150,7 @@ def _execute_in_thread(gen: Path, host: str, runs: Path, *extra: str) -> dict:
     return box
 
 
+@pytest.mark.realtime
 def test_controller_killed_mid_run_then_resume(gen, tmp_path):
     runs = tmp_path / "runs"
     host = None
@@ -176,6 +179,7 @@ def test_controller_killed_mid_run_then_resume(gen, tmp_path):
     assert (runs / "positional" / "hole_2.json").exists()
 
 
+@pytest.mark.realtime
 def test_stalled_stream_stops_and_exits_1(gen, tmp_path):
     runs = tmp_path / "runs"
     with emulator(opt("q0", start_q(gen)), opt("hole", RIM), "--stall-after", "0.5") as emu:
@@ -188,6 +192,7 @@ def test_stalled_stream_stops_and_exits_1(gen, tmp_path):
     assert not (runs / "positional" / "hole_1.json").exists()  # unfinished: no log, --resume will redo it
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("receive_lag", ["0", "0.1"])
 def test_protective_stop_raised_by_the_controller(gen, tmp_path, receive_lag):
     """Also when the receive interface sees the stop 0.1 s after the control interface sees its script
@@ -206,6 +211,7 @@ def test_protective_stop_raised_by_the_controller(gen, tmp_path, receive_lag):
     assert not (runs / "positional" / "hole_2.json").exists()
 
 
+@pytest.mark.realtime
 def test_robot_not_in_remote_control(gen, tmp_path):
     with emulator("--eseries", "--local-control", opt("q0", start_q(gen))) as emu:
         code, _, err = run("execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1", "--out",
@@ -214,6 +220,7 @@ def test_robot_not_in_remote_control(gen, tmp_path):
     one_error_line(err, "not in remote control")
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("fault", ["unplug", "pause"])
 def test_ft300_unplugged_or_silent_mid_run_stops_the_robot(gen, tmp_path, fault):
     """The USB adapter unplugged: the read fails, the robot stops in that tick, no log (a driver fault). The

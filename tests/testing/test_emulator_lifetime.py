@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from emulator import random_loopback
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,12 +18,14 @@ def _emulator_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "dmpctl.testing.ur_emulator", "--host", random_loopback(), *args]
 
 
+@pytest.mark.realtime
 def test_exits_when_no_client_comes():
     proc = subprocess.run(_emulator_cmd("--idle-timeout", "0.5"), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0
     assert "ready" in proc.stdout and "exit: no client for 0.5 s" in proc.stdout
 
 
+@pytest.mark.realtime
 def test_exits_when_its_parent_dies(tmp_path):
     out = tmp_path / "emulator.out"
     # an intermediate parent starts the emulator and dies at once; the emulator must notice and leave

@@ -75,6 +75,7 @@ def _held(rcv, what: str) -> tuple[float, np.ndarray]:
     return until(probe, what)
 
 
+@pytest.mark.realtime
 def test_connect_and_read_state():
     model = RobotModel.load()
     with emulator(opt("q0", Q0)) as emu:
@@ -106,6 +107,7 @@ def test_connect_and_read_state():
             _close(ctl, rcv)
 
 
+@pytest.mark.realtime
 def test_movej_blocks_until_there_servoj_tracks_with_lag_servostop_stops():
     """Laws of dmpctl.testing.ur_controller, checked on samples stamped with the controller's clock (the
     client's reading lags the controller by however long the host keeps its receive thread waiting)."""
@@ -149,6 +151,7 @@ def test_movej_blocks_until_there_servoj_tracks_with_lag_servostop_stops():
             _close(ctl, rcv)
 
 
+@pytest.mark.realtime
 def test_stopscript_ends_the_program_and_later_commands_fail():
     with emulator(opt("q0", Q0)) as emu:
         ctl, rcv = _connect(emu.host)
@@ -165,6 +168,7 @@ def test_stopscript_ends_the_program_and_later_commands_fail():
             _close(ctl, rcv)
 
 
+@pytest.mark.realtime
 def test_teach_mode_follows_the_hand_and_ends():
     with emulator(opt("q0", Q0)) as emu:
         ctl, rcv = _connect(emu.host)
@@ -191,6 +195,7 @@ def test_teach_mode_follows_the_hand_and_ends():
             _close(ctl, rcv)
 
 
+@pytest.mark.realtime
 def test_contact_force_is_stiffness_times_depth():
     model = RobotModel.load()
     tip, _ = model.fk(Q0)
