@@ -67,7 +67,7 @@ fixtures: install
 # The same table on every x86-64 Linux machine (with the same package versions): one thread per process, and
 # the CPU-dependent code paths that change the last bits of floating-point results pinned to ones every
 # x86-64-v2 CPU has — numpy's SIMD dispatch, OpenBLAS's kernel, glibc's AVX2/FMA variants of libm. Measured
-# spread without this: README, "Is make demo the same everywhere?".
+# spread without this: docs/design/results.md, "Is make demo the same everywhere?".
 demo: export OMP_NUM_THREADS = 1
 demo: export OPENBLAS_NUM_THREADS = 1
 demo: export MKL_NUM_THREADS = 1
@@ -83,12 +83,12 @@ demo: install
 	$(BIN)/dmpctl execute $(DEMO)/holes --driver sim --strategy positional,hybrid,search --out $(DEMO)/runs
 	$(BIN)/dmpctl evaluate $(DEMO)/runs --out $(DEMO)/report
 
-# A study (README "Studies"): 3 simulated robots x 2 teachers x the thesis grid x three strategies, 720 episodes.
+# A study (docs/howto/studies.md): 3 simulated robots x 2 teachers x the thesis grid x three strategies, 720 episodes.
 study: install
 	rm -rf build/study
 	$(BIN)/dmpctl sweep --robots 0-2 --teachers 1-2 --strategy positional,hybrid,search --out build/study --workers 2
 
-# The square peg on ten simulated robots (README "The square peg"): 1200 episodes, ~25 min on 2 cores.
+# The square peg on ten simulated robots (docs/howto/square-peg.md): 1200 episodes, ~25 min on 2 cores.
 study-square: install
 	rm -rf build/study-square
 	$(BIN)/dmpctl sweep --robots 0-9 --teachers 1 --peg square --yaw-spread 15 --strategy positional,hybrid,align --out build/study-square --workers 2

@@ -1,4 +1,5 @@
-"""How the success-vs-radius trend depends on the simulated robot's error magnitude (README table).
+"""How the success-vs-radius trend depends on the simulated robot's error magnitude (the table of
+docs/design/results.md, "Agreement with the thesis").
 
 The calibration-error defaults of :mod:`dmpctl.sim.errors` were chosen so that the simulation reproduces the
 thesis's rates; this runs make demo's whole chain (record 6 demos with teacher seed 1 → convert → fit

@@ -1,4 +1,4 @@
-"""How straight the generated insertions are, per forcing-term scaling and space (the README's off-axis table).
+"""How straight the generated insertions are, per forcing-term scaling and space (the off-axis table of docs/design/results.md).
 
 Records the make-demo demonstrations in the simulation (teacher seed 1, robot seed 0), fits them five ways
 (joint and task space, each with g-y0 and none scaling, and joint space with amplitude scaling) and reports

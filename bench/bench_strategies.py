@@ -11,7 +11,7 @@ Then ILC and the correction field on robot 0 (``make demo``'s robot): ILC (5 ite
 the search at the 8 holes of the 150 mm circle; the learned trajectories replayed with position control;
 ``generate --corrections`` from each and position control on the 40 corrected holes. Last, the round peg at
 holes turned about the vertical (``generate --yaw-spread 15 --seed 0`` from robot 0's model) against the
-untilted grid, per strategy and radius (the README's "the round peg loses nothing" sentence).
+untilted grid, per strategy and radius (docs/howto/square-peg.md, "the round peg loses nothing").
 
 Run alone: ``.venv/bin/python bench/run.py bench_strategies`` (≈ 25 min on 2 cores; ``DMPCTL_BENCH_ROBOTS=3``
 for fewer robots). Outputs stay in ``build/bench_strategies/``.

@@ -1,5 +1,5 @@
 """Orientation generalisation: how well the goal orientation of a hole turned about the vertical reaches the
-joint trajectory (the README's yaw table).
+joint trajectory (the yaw numbers of docs/howto/square-peg.md).
 
 make demo's demonstrations (teacher seed 1, robot seed 0), fitted as the thesis's joint chain (goal by IK
 of the turned pose) and in task space (the quaternion DMP rolled out to the turned goal, IK along the path);

@@ -91,7 +91,7 @@ def schema_section(path: Path) -> str:
     schema = json.loads(path.read_text())
     name = path.name.removesuffix(".schema.json")
     x = schema.get("x-dmpctl", {})
-    lines = [f"### `{name}`: {schema.get('title', name)}", "", _cell(schema.get("description", "")), ""]
+    lines = [f"### `{name}`: {schema.get('title', name)} {{#{name}}}", "", _cell(schema.get("description", "")), ""]
     lines.append(f"Format: {x.get('format', 'json')}; schema: `schemas/{path.name}`.")
     lines.append("")
     rules = _rules(x)

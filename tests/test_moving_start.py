@@ -62,7 +62,7 @@ def test_raw_demo_already_moving_is_reproduced_and_from_rest_starts_at_rest(tmp_
     # at rest: the first step is the acceleration's alone (|Δy| ≤ a_max dt²/2), not the demo's 0.8 units/s
     assert abs(rest[1] - rest[0]) <= 1e-3 < abs(got["a"][1] - got["a"][0])
     assert abs(rest[-1] - 5.0) <= 2e-4  # and it still ends at the goal
-    # what starting at rest costs such a demonstration (the README's 2.3e-2 of its range): the reason for the default
+    # what starting at rest costs such a demonstration (docs/design/mathematics.md: 2.3e-2 of its range): the reason for the default
     miss = np.abs(rest[:n] - (3.0 + 2.0 * S)).max() / 2.0
     assert 2.0e-2 <= miss <= 2.6e-2
 
@@ -83,7 +83,9 @@ def test_task_demo_already_moving_is_reproduced_in_position_and_orientation(tmp_
     assert error.max() <= 1e-4  # measured 2.1e-5 rad; 2.3e-2 rad when generate started at rest
     rest = generated(tmp_path, model, "--goal", goal, "--from-rest")
     from_rest = Rotation.from_quat(rest[["qx", "qy", "qz", "qw"]].to_numpy()[:n])
-    assert 2.0e-2 <= (rot.inv() * from_rest).magnitude().max() <= 2.6e-2  # the README's 2.3e-2 rad
+    assert (
+        2.0e-2 <= (rot.inv() * from_rest).magnitude().max() <= 2.6e-2
+    )  # docs/design/mathematics.md: 2.3e-2 rad
     first = Rotation.from_quat(rest[["qx", "qy", "qz", "qw"]].to_numpy()[:2])
     assert (first[0].inv() * first[1]).magnitude() <= 1e-3 < (turned[0].inv() * turned[1]).magnitude()
 
@@ -104,7 +106,9 @@ def test_spd_demo_already_moving_is_reproduced(tmp_path):
     rest = generated(tmp_path, model, "--from-rest")[list(cols)].to_numpy()[: len(T)]
     M[:, iu[0], iu[1]] = rest
     M[:, iu[1], iu[0]] = rest
-    assert 3.5e-2 <= max(spd.distance(a, b) for a, b in zip(M, X, strict=True)) <= 4.3e-2  # README: 3.9e-2
+    assert (
+        3.5e-2 <= max(spd.distance(a, b) for a, b in zip(M, X, strict=True)) <= 4.3e-2
+    )  # docs/design/mathematics.md: 3.9e-2
 
 
 @pytest.mark.parametrize("tau", [1.0, 4.0])

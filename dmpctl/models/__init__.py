@@ -21,7 +21,7 @@ if TYPE_CHECKING:  # the command line reads SPACES and DEFAULT_SCALING without i
 
 #: The model spaces, in the order ``fit --space`` lists them (the first is the default).
 SPACES = ("joint", "task", "raw", "spd")
-#: The default forcing-term scaling of ``fit`` (README, "The default that inserts"): ``none`` keeps the
+#: The default forcing-term scaling of ``fit`` (docs/design/results.md, "The default that inserts"): ``none`` keeps the
 #: demonstrated final descent whatever the new goal; the thesis's ``g-y0`` is ``fit --scaling g-y0``.
 DEFAULT_SCALING = "none"
 
