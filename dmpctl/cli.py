@@ -17,16 +17,12 @@ import threading
 from collections.abc import Callable
 from typing import Any, NoReturn
 
-# One BLAS thread unless the user says otherwise (read when numpy loads, so before any command imports it).
-# The work here is many small matrix products (forward kinematics of thousands of configurations, DMP
-# integration, 60-basis least squares), which multi-threaded OpenBLAS makes slower, not faster, on a shared
-# machine: FK of 41,640 configurations 0.13 s with one thread, 0.4-1.3 s with two on a busy 2-core machine.
+# One BLAS thread unless the user says otherwise (read when numpy loads, so before any command imports it):
+# many small matrix products, which threads make slower (docs/design/layout.md, "Start-up of a command").
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-# Collect cyclic garbage after 50,000 new container objects instead of 700: a command first imports ~350
-# modules (numpy, click, its stages), objects that live as long as the process, and the default
-# threshold runs ~100 collections over them that find nothing (6 % of a 0.25 s `generate`). Cycles are
-# still collected, in batches; the older generations keep their thresholds.
+# Collect cyclic garbage after 50,000 new container objects instead of 700: the imports' objects live as long
+# as the process, and collecting over them finds nothing (same page of the docs).
 gc.set_threshold(50_000, *gc.get_threshold()[1:])
 
 import click  # noqa: E402

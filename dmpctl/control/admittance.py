@@ -1,56 +1,9 @@
 """Cartesian admittance: the force error moves a virtual mass-spring-damper whose position offsets the tool.
 
-Per axis i (Hogan 1985 impedance control, in its admittance form as used for peg-in-hole, e.g. the thesis's
-hybrid position/force execution):
-
-    M_i x''_i + D_i x'_i + K_i x_i = f_ext,i - f_ref,i
-
-``f_ext`` is the measured (tared, filtered) force the environment exerts on the tool, ``f_ref`` the learned
-force profile; the state ``x`` is an offset added to the learned trajectory. If the environment pushes
-harder than demonstrated, the tool gives way along the push.
-
-Discretisation. The loop runs at 100 Hz and the gains below have a time constant ``M/D`` of 1.7 ms, far
-below the 10 ms period: forward Euler would need ``D dt / M < 2`` and diverges (``1 - D dt/M = -5``), and
-semi-implicit Euler has the same bound. The system is linear, so it is integrated *exactly* for a force held
-constant over the period (zero-order hold): ``s_k+1 = Ad s_k + Bd u_k`` with ``s = (x, x')``,
-``Ad = exp(A dt)``, ``Bd = int_0^dt exp(A r) dr B``, from one matrix exponential of the augmented matrix
-``[[A, B], [0, 0]] dt`` (valid also for K = 0, where A is singular). The eigenvalues of ``Ad`` are
-``exp(lambda dt)`` of the continuous poles, inside the unit circle for every M, D > 0, K >= 0: stable at any
-rate, and the samples of a step response equal the continuous solution (tests/control/test_admittance.py).
-
-Default gains (:func:`default_gains`) and why:
-
-* **M = 1 kg** per axis: a light virtual mass; with D = 600 its time constant (1.7 ms) is below the loop
-  period, so the admittance acts as a pure damper at 100 Hz, ``x' ≈ (f_ext - f_ref) / D``, and does not add
-  an oscillating mode to the (much stiffer) arm. DESIGN.md §5: in the prototype M 1 kg, D 600 N·s/m, K only
-  in z recovered up to ≈2.5 mm of lateral error over 8 approach directions.
-* **D = 600 N·s/m**: 5 N of chamfer force slides the tool at 8 mm/s, enough to cross the 1.9 mm of
-  clearance + chamfer in a quarter of a second. A lower D makes the loop gain ``k_arm dt / D`` larger: with
-  the simulated arm's Cartesian stiffness (~1e4-1e5 N/m) and dt = 10 ms it must stay below ~2 for the
-  sampled force loop to be stable, which is why D has to scale with the arm's stiffness (a 5× stiffer arm
-  oscillated in the prototype).
-* **K = 0 laterally** (x, y): no spring pulls the tool back to the learned (wrong) hole position, so once the
-  chamfer has guided the peg towards the true hole it stays there.
-* **K_z = 1000 N/m**: z returns to the learned depth profile once the contact lets go (time constant
-  D/K = 0.6 s; with 300 N/m, 2 s, pegs that had been held up on the chamfer ended a few millimetres short
-  after the 1 s settle), and a peg blocked on the surface presses with about K_z times the remaining depth
-  (≤ 20 N for 20 mm) plus the learned force, instead of the arm's full stiffness.
-* **Dead-band 0.5 N** per axis: five standard deviations of the FT300's noise (0.1 N), above the tool's
-  inertial forces in free motion (≤ 0.3 N measured in the simulation), below the 1–2 N that a chamfer
-  contact produces laterally.
-* **Offset limits** ±4 mm laterally (clearance + chamfer + hole-estimate error, with margin; beyond that a
-  search, not compliance, would be needed) and ±25 mm in z (the insertion depth plus margin): the controller
-  can never drag the tool further than this from the learned path.
-* **Speed 0.1 m/s and acceleration 2 m/s²** of the offset: at the insertion poses the UR5's inverse
-  Jacobian maps 1 m/s² to at most 2.8 rad/s² (wrist 1, for z), so 2 m/s² stays below 40 % of the 15 rad/s²
-  joint acceleration limit the loop enforces, leaving the rest to the trajectory itself. 4 m/s² made the
-  loop refuse its own commands in the simulation.
-
-Measured with these gains (``execute`` on the simulated UR5 without calibration error, 0.1 N sensor noise,
-one 4 s straight-down trajectory into the taught hole, the hole moved 1.0 / 1.5 / 2.0 / 2.5 mm in 8
-directions; tests/stages/test_execute.py runs the 1.5 mm case): hybrid inserted 8, 8, 7 and 2 of 8,
-position control 7, 5, 3 and 2 of 8 (its failures: jammed at the entry, stopped by the force limit). At
-2.5 mm the peg's edge lands on the flat beyond the 1 mm chamfer, where no contact force points to the hole.
+Per axis ``M x'' + D x' + K x = f_ext - f_ref`` (Hogan 1985, in its admittance form), integrated exactly for a
+force held over the period (zero-order hold), so it is stable at any loop rate; the rotational admittance
+does the same on SO(3). Why these gains and this discretisation: docs/design/execution.md, "Admittance:
+discretisation and default gains".
 """
 
 from __future__ import annotations

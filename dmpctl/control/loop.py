@@ -1,39 +1,10 @@
 """The one executor: a tick loop over a :class:`~dmpctl.control.plan.Plan`, a Driver and a Strategy.
 
-Every episode, whatever the strategy and the robot, runs :func:`execute`:
-
-1. the robot must stand at the plan's first waypoint (``check_start``), else nothing is sent;
-2. ``tare_ticks`` periods holding the start, averaging the wrench: the tare (sensor bias, what is left of
-   the tool weight);
-3. one tick per driver period ``dt``: read the robot (:meth:`Driver.read`), check it, ask the strategy for
-   the command, check the command, log, :meth:`Driver.servo`.
-
-The **strategy** (:class:`Strategy`, one module each in :mod:`dmpctl.control.strategies`: positional,
-hybrid, search, ilc) decides each tick's command from the measured state and says when the episode is over;
-the executor owns everything that must hold whatever the strategy does. A strategy is written for any
-``dt`` (the 100 Hz sim, 125 Hz CB3, 500 Hz e-series), so a real-time driver fits either way the
-:mod:`dmpctl.drivers.base` docstring describes. Its per-tick compute (``compute_s`` in the log) must stay
-well inside the period: the hybrid tick costs ≈ 0.3 ms (``make bench``).
-
-Safety, every tick (refuse rather than risk: a violation is never clipped into something "safe"; the robot
-is stopped, the episode ends, the log records why, and the stage goes on with the next hole):
-
-* the robot's own stops: a protective stop or a fault in :class:`~dmpctl.drivers.base.DriverState`, or a
-  :class:`~dmpctl.drivers.base.DriverFault` raised by a driver call (``servo_timeout`` …);
-* the force sensor is alive (when the driver has one): a sample older than ``max_wrench_age_s`` is a
-  dropout (the force guard and every force-controlled strategy would be blind), ``freeze_samples`` fresh
-  samples with bit-identical six values a freeze (a live sensor's noise never repeats exactly);
-* the force against :class:`dmpctl.robot.limits.ForceGuard`, on the mean wrench of the last
-  ``guard_window`` tared samples (5 = 50 ms by default). A stiff contact met at insertion speed (≈30 mm/s)
-  gives impact spikes of 100–250 N lasting a few milliseconds (and a peg rocking on a chamfer edge a train
-  of them); the UR's own protective stop also acts on a filtered force, and a guard that fired on one such
-  sample would stop most insertions. A push that lasts, or impacts that average over the limit, stop within
-  the window;
-* the command against the joint position, speed and acceleration limits (:class:`TickLimits`, the per-tick
-  form of :func:`dmpctl.robot.limits.check_trajectory`, same margin).
-
-What only a simulation knows (the peg tip against the true hole) is not asked of the driver: the stage
-passes an ``observe`` callable (:class:`Observe`) and the executor logs what it returns.
+Every episode, whatever the strategy and the robot, runs :func:`execute`: the start check, the tare, then
+one tick per driver period (read, check, ask the strategy, check the command, log, servo). The strategy
+decides each tick's command; the executor owns what must hold whatever it does (the robot's own stops, a
+live force sensor, the force guard, the joint limits), and refuses rather than clips. The sequence and the
+reasons for each check: docs/design/execution.md, "The executor: what every episode runs".
 """
 
 from __future__ import annotations

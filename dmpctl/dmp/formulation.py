@@ -3,31 +3,10 @@ formulation, the learned model, and the forcing term with its per-DOF scaling. F
 generation and online stepping are in :mod:`~dmpctl.dmp.fitting`, :mod:`~dmpctl.dmp.rollouts`,
 :mod:`~dmpctl.dmp.batch` and :mod:`~dmpctl.dmp.online`.
 
-Transformation system (eq. 2.1), one per degree of freedom (DOF), all driven by one canonical system
-(eq. 2.2):
-
-    tau dz/dt = alpha_z (beta_z (g - y) - z) + f(x) [+ coupling],    tau dy/dt = z,    tau dx/dt = -alpha_x x
-
-    f(x) = sum_i psi_i(x) w_i / sum_i psi_i(x) * x * s                                            (eq. 2.3)
-
-The scale ``s`` is an explicit, recorded choice per DOF (``Formulation.scaling``, ``DMPModel.dof_scaling``):
-
-* ``"g-y0"``: ``s = g - y0`` (Ijspeert 2013, the thesis). Spatial scaling is then exact: for a new start and
-  goal the trajectory is ``y0' + (y - y0) (g' - y0')/(g - y0)``. A DOF whose start equals its goal
-  (``|g - y0|`` within ``degenerate_tol`` of its range ``max - min``, or within its measurement noise; e.g. a
-  force that starts and ends at 0 N, or a joint that never moves) cannot be scaled that way: its forcing
-  would be divided by ~0 and its weights explode. Such a DOF falls back to ``"none"``, recorded in
-  ``dof_scaling`` (:func:`choose_scaling`); the goal is never nudged.
-* ``"none"``: ``s = 1`` (Hoffmann/Pastor; movement_primitives' default). The forcing term keeps its absolute
-  size for every goal.
-* ``"amplitude"``: ``s = A``, the demonstration's range ``A = max_t y(t) - min_t y(t)`` per DOF, fixed at
-  fitting time (stored as ``DMPModel.amplitude``). At a new goal it behaves like ``"none"`` (the shape keeps
-  its absolute size); the weights become dimensionless (forcing per unit of the demonstrated range), which
-  makes them comparable between DOFs of different units. ``A > 0`` for any DOF that moves; a constant DOF
-  (``A`` ~ 0) falls back to ``"none"``, so nothing is ever divided by ~0.
-
-Integration is exact for the linear part (``dmpctl.dmp.integrate``): with ``f = 0`` a rollout equals the
-closed form ``g - (g - y0)(1 + w t) exp(-w t)``, ``w = sqrt(alpha_z beta_z)/tau``, to rounding error.
+``tau z' = alpha_z (beta_z (g - y) - z) + f(x)``, ``tau y' = z``, ``tau x' = -alpha_x x`` (eqs. 2.1-2.3); the
+forcing term's scale ``s`` is an explicit, recorded choice per DOF (``g-y0``, ``none``, ``amplitude``), and a
+DOF whose start equals its goal falls back to ``none`` instead of nudging the goal. The equations and the
+choice: docs/design/mathematics.md, "The formulation and its per-DOF scaling".
 """
 
 from __future__ import annotations

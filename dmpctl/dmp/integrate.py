@@ -1,35 +1,9 @@
 """Exact integration of the DMP transformation system (Ijspeert et al. 2013, eq. 2.1).
 
-``tau dz/dt = alpha_z (beta_z (g - y) - z) + u(t)``,  ``tau dy/dt = z``, with ``u = f(x) + coupling``.
-
-Given the input ``u`` the system is linear and time-invariant in the error state ``s = (e, z)``,
-``e = y - g``:
-
-``ds/dt = M s + B u``,  ``M = [[0, 1], [-alpha_z beta_z, -alpha_z]] / tau``,  ``B = [0, 1]^T / tau``.
-
-With ``u`` interpolated linearly between the samples ``u_k`` and ``u_{k+1}`` of a step of length ``h``
-(first-order hold), the solution over the step is exact:
-
-``s_{k+1} = A s_k + b0 u_k + b1 u_{k+1}``,
-
-where ``A = exp(M h)``, ``b0 = h (phi1 - phi2)(M h) B`` and ``b1 = h phi2(M h) B`` with
-``phi1(X) = (e^X - I)/X`` and ``phi2(X) = (e^X - I - X)/X^2`` (the exponential of the system augmented by the
-ramp input, Van Loan's construction, in closed form). With ``u = 0`` the rollout is therefore the closed-form
-critically damped response ``y(t) = g - (g - y0)(1 + w t) exp(-w t)``, ``w = sqrt(alpha_z beta_z)/tau``, to
-rounding error; the only approximation left in a DMP rollout is the linear interpolation of the forcing term
-within a step.
-
-Closed form. ``X = M h = a I + K`` with ``a = -alpha_z h/(2 tau)`` (half the trace) and ``K^2 = d I``,
-``d = alpha_z (alpha_z - 4 beta_z) h^2/(4 tau^2)``: the eigenvalues are ``a ± sqrt(d)`` (a double one when
-critically damped, ``beta_z = alpha_z/4``; complex when ``beta_z > alpha_z/4``). Every function of ``X`` is
-then ``p I + q K`` with two scalars, and ``exp(X) = e^a (cosh(sqrt d) I + sinh(sqrt d)/sqrt(d) K)`` (cos/sin
-for ``d < 0``, ``I + K`` for ``d = 0``). phi1 and phi2 are the same even/odd combinations of the scalar
-phi-functions at the two eigenvalues, but those eigenvalue formulas cancel catastrophically for the small
-steps of a rollout (``1 - e^mu`` at ``mu ~ 1e-3``), so ``phi1 - phi2`` and ``phi2`` are summed as power series
-of ``X`` halved until its eigenvalues are below 1/2, then doubled back (:func:`_phi_pq`): real arithmetic, the
-same code for every damping. Measured against a 50-digit exponential (tests/dmp/test_integrate.py): within
-3e-15 over dt 1-20 ms, tau 0.5-60 s, alpha_z 5-48, every damping, where scipy's ``expm`` is up to 6e-14 off;
-and a rollout needs no scipy.linalg (0.15-0.8 s to import on the 2-core machine, load-dependent).
+Given its input the system is linear, so a step with the input held first-order (linearly interpolated) is
+solved exactly by the matrix exponential of the system augmented by the ramp; the only approximation left in
+a rollout is that interpolation of the forcing term. Why it is computed in closed form by power series, and
+how exact it is: docs/design/mathematics.md, "Exact integration".
 """
 
 from __future__ import annotations

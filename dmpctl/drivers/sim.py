@@ -1,35 +1,9 @@
 """The MuJoCo robot behind the :class:`dmpctl.drivers.base.Driver` interface, plus sim-only truths.
 
-``servo(q, qd)`` advances ``dt = 0.01`` s = 10 physics steps of 1 ms. Within the period the position target
-moves linearly from the previous command to ``q`` (the UR's servoJ also interpolates towards its target), with
-``qd`` as the velocity feed-forward of the joint servo (see :mod:`dmpctl.sim.scene`).
-
-Protective stop: a UR stops itself when the force at the tool exceeds its limit. Here, when the 10 ms mean
-of the (noise-free) tared contact force at the tool exceeds ``force_limit_n`` (150 N by default), the flag
-``protective_stop`` is set and the arm is frozen where it stands (targets = measured joints, zero velocity);
-further ``servo`` calls let time pass but move nothing until :meth:`SimDriver.reset`. The mean over 10 ms
-stands for the UR's filtered force estimate: a 1 ms impact spike of a stiff contact does not stop a UR either.
-
-F/T reading: the FT300 model of :mod:`dmpctl.sim.sensor` — every 10 ms period becomes one message (the
-period's mean, noise, bias, drift, the stream's rounding). ``wrench_sensor`` is that message in the sensor
-frame; ``wrench_base`` rotates it into the base frame with the *nominal* forward kinematics of the measured
-joints (sensor = tool0 · Rz(90°)), as a controller on the real robot has to: the calibration error that
-tilts the true sensor frame is not known to it.
-
-Frames: everything in and out is in the robot ``base`` frame (the URDF ``base``, ``base_link`` rotated π
-about z) except ``wrench_sensor`` (FT300 frame).
-
-Injected faults (:meth:`SimDriver.inject`, for testing the executor's reactions; :data:`FAULTS`), from a
-chosen time of the episode on:
-
-* ``sensor-dropout``: the F/T stops sending; :meth:`read` keeps returning the last sample with its old stamp
-  (what a driver that buffers the last message does);
-* ``sensor-freeze``: the F/T keeps sending the same numbers with fresh stamps (a stuck sensor);
-* ``servo-timeout``: the controller receives no command in time: it holds the arm (as the UR's servo
-  watchdog does) and that and every further :meth:`servo` raises :class:`DriverFault` ``servo_timeout``;
-* ``protective-stop``: the robot stops itself as for an excessive force (the flag and the frozen arm).
-
-:meth:`reset` clears the fault; inject again after it.
+``servo(q, qd)`` advances 10 ms = 10 physics steps of 1 ms with the target interpolated as a UR's servoJ
+does; a protective stop, the FT300 as the controller reads it (rotated with the *nominal* kinematics) and
+injected faults (:data:`FAULTS`) behave as on a real robot, so the executor's reactions can be tested. The
+details: docs/design/simulated-cell.md, "The simulated driver".
 """
 
 from __future__ import annotations

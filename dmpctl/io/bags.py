@@ -1,40 +1,10 @@
 """Read a demonstration recorded as a ROS 1 / ROS 2 bag into a :class:`Recording`.
 
-Accepted inputs (rosbags 0.11.9, DESIGN.md §4): a ROS 1 ``.bag``, a ROS 2 bag directory (``metadata.yaml``
-with sqlite3 or mcap storage) and bare ``.mcap`` / ``.db3`` files — rosbags' ``rosbag2.Reader`` opens the
-storage file directly, so no temporary metadata is needed. Bags with and without embedded message definitions
-are read: Humble-era sqlite3 bags carry none, so a default typestore (Noetic for ROS 1, Humble for ROS 2, both
-with the Robotiq ``ft_sensor`` type registered) is always passed.
-
-Topics are found by message type, one topic per role:
-
-=========  ==========================================  =========================================
-role       preferred (header stamp)                    fallback (no header: receive time)
-=========  ==========================================  =========================================
-joints     ``sensor_msgs/msg/JointState``              —
-wrench     ``geometry_msgs/msg/WrenchStamped``         ``robotiq_ft_sensor/msg/ft_sensor``
-pose       ``geometry_msgs/msg/PoseStamped``,          ``geometry_msgs/msg/Pose``; then
-           ``TransformStamped`` (vicon_bridge),        ``tf2_msgs/msg/TFMessage`` (/tf, one
-           ``PoseWithCovarianceStamped``,              child frame: ``tf_child``, or the only
-           ``nav_msgs/msg/Odometry``                   one; not read beside joint states)
-=========  ==========================================  =========================================
-
-A stamped type is preferred over the headerless one (the FT300 ROS 1 node publishes the same reading as both
-``robotiq_ft_wrench`` and ``robotiq_ft_sensor``); two candidates of the same kind (e.g. the UR driver's
-``/wrench`` estimate next to ``/robotiq_ft_wrench``) are an error that lists them. A recording needs joints
-or a tool pose; a task-space recording (a pose stream, no JointState: motion capture, teleoperation) is read
-without joints, and otherwise the pose stream is optional (an ambiguous or empty one is left out, with a
-note). The wrench is optional too: a set-up without a force sensor records joints or poses alone (or leaves an
-advertised wrench topic empty), and the recording then has no wrench (said in its notes); ``--wrench-topic``
-makes it required.
-
-Times are aligned on ``header.stamp``: the bag's log (receive) time includes transport latency and jitter.
-Receive time is used only for messages without a header, and the :class:`Recording` says so.
-
-Speed: messages are not deserialised one by one. The first message of a topic is walked to find its byte
-layout (CDR or ROS 1); every message with the same length and the same constant bytes (frame id, joint
-names, sequence lengths) is then decoded at once with numpy views. The layout is cross-checked against
-rosbags' own deserialiser on the first message, and any message that does not fit falls back to it.
+A ROS 1 ``.bag``, a ROS 2 bag directory (sqlite3 or mcap) or a bare ``.mcap`` / ``.db3``, with or without
+embedded message definitions (rosbags with a default typestore). Topics are found by message type, one per
+role (joints, wrench, pose); times are aligned on ``header.stamp``; messages of one byte layout are decoded at
+once with numpy, cross-checked against rosbags' own deserialiser. Which types, which fallbacks and why:
+docs/design/learning-chain.md, "Reading bags".
 """
 
 from __future__ import annotations

@@ -1,34 +1,9 @@
 """Read a UR RTDE CSV recording into a :class:`~dmpctl.io.bags.Recording`.
 
-Two writers produce these files, and both are accepted:
-
-- UR's RTDE client library, ``examples/record.py`` with ``rtde/csv_writer.py``: a header line of the recipe's
-  field names, vector fields expanded to ``name_0 … name_5``, **space**-separated by default
-  (``CSVWriter(..., delimiter=" ")``); the default recipe starts with ``timestamp``. Its ``--binary`` output
-  is not CSV and is refused.
-- ur_rtde's ``RTDEReceiveInterface.startFileRecording(filename, variables)``: the same column naming,
-  **comma**-separated. (Its source was not available to check; the naming follows the RTDE field names.)
-
-The delimiter is taken from the header line: commas if it has any, otherwise runs of whitespace.
-
-Columns used: ``timestamp`` (the controller's time since it started [s]: the sample time, so it plays the
-role of ``header.stamp``; time source "controller"), ``actual_q_0..5`` [rad] in chain order (RTDE joint
-arrays are base → wrist 3) and, if present, ``actual_TCP_force_0..5``, ``actual_qd_0..5`` and
-``actual_TCP_pose_0..5`` (x y z [m] and a rotation vector [rad], converted to x y z qw qx qy qz). A recipe
-without the TCP force gives a recording without a wrench (no force columns after convert).
-
-Frame of ``actual_TCP_force``: UR's RTDE guide only calls it "generalized forces in the TCP". The URScript
-manual's ``get_tcp_force()``, the same controller quantity, describes the forces as "in the axes of the robot
-base coordinate system" and the torques about those axes (quoted from memory of the manual; it was not in
-the searchable corpus), and a third-party RTDE wrapper's documentation (docs.telekinesis.ai,
-"Get Actual TCP Force") states outright that ``actual_TCP_force`` is "expressed in the robot base frame".
-So ``wrench_frame`` is ``"base"`` (the robot's DH base, not URDF ``base_link``). On a CB3 the value is
-estimated from joint currents, not measured by the FT300 (DESIGN.md §4; UR forum thread 4481).
-
-A last line cut short (a recording stopped with Ctrl-C) is dropped with a note; a short or non-numeric line
-anywhere else is a :class:`DataError` with its line number and column. A row repeating the previous one
-exactly (same timestamp, same fields: one controller cycle logged twice) is dropped with a note; a repeated
-timestamp with other values is an error.
+Both writers' files are accepted (UR's RTDE client, space-separated, and ur_rtde's file recording,
+comma-separated): ``timestamp``, ``actual_q_0..5`` and, if present, the TCP force (base frame), joint
+speeds and TCP pose. Which columns, which frame and how cut or repeated lines are treated:
+docs/design/learning-chain.md, "Reading UR RTDE CSV logs".
 """
 
 from __future__ import annotations

@@ -1,34 +1,10 @@
 """The robot model: a serial chain ``base_frame`` → ``tip_frame`` of a URDF, plus a TCP offset.
 
-Pinocchio (``pin.buildModelFromUrdf``) is the reference for kinematics. Joints off the chain (a second
-arm, gripper fingers) are locked at their neutral value with ``pin.buildReducedModel``, so every joint
-array in dmpctl has exactly the chain's joints, in chain order.
-
-Two fast paths sit beside Pinocchio and are verified against it in the tests:
-
-* ``fk_batch`` / ``jacobian_batch``: the chain as numpy arrays (each joint's fixed placement, axis and
-  type, read from the Pinocchio model), so T configurations cost one vectorised product per joint
-  instead of T Pinocchio calls. This is exact for any chain of 1-DOF joints (agrees with Pinocchio to
-  ~1e-15), not only for the UR5.
-* ``UrGeometry``: the Denavit–Hartenberg description of a UR arm (DESIGN.md §4), which the analytic IK
-  (Hawkins 2013) needs. It is *identified* from the URDF, not assumed: the TCP-free tool position is
-  linear in the six DH lengths for a fixed configuration, so a least-squares fit over sample
-  configurations recovers them, and the model is accepted as UR-type only if DH FK then matches the
-  URDF to 1e-9 (m and rad) at other configurations. example-robot-data's UR5 matches to ~1.5e-11.
-
-Recorded chains. :meth:`describe` records the chain's arrays (every float exactly: JSON writes ``repr``)
-beside the URDF's sha256, and ``RobotModel.load(..., recorded=description)`` rebuilds the model from them
-when the URDF still has that sha256 and the frames and TCP are the same, so a command that reads a fitted
-model (``generate``) does not import Pinocchio (0.06 s idle, 0.2 s on a busy 2-core machine, plus building
-the model). Pinocchio is loaded when something first needs it (:meth:`fk`, :meth:`jacobian`, the sensor
-frames), and the chain it reads from the URDF must then match the recorded one (1e-12).
-
-Limits. Position limits come from the URDF (UR5: ±2π, elbow ±π). Joint speed limits come from the UR
-data sheet when the identified geometry is a known UR (UR5: 180 °/s = π rad/s for every joint, not the
-URDF's 3.15/3.2); otherwise from the URDF. UR publishes no joint acceleration limit (the controller
-limits torque); ur_rtde refuses more than 40 rad/s², and UR's MoveIt configurations plan with 5–10
-rad/s². dmpctl uses ``ACCELERATION_LIMIT`` = 15 rad/s²: well under what the controller accepts, and
-above anything a smooth 100 Hz DMP trajectory needs, so only genuine jumps in commanded velocity trip it.
+Pinocchio is the reference for kinematics; beside it a vectorised chain (``fk_batch``, ``jacobian_batch``)
+and the identified Denavit–Hartenberg geometry of a UR arm (``UrGeometry``, for the analytic IK), both checked
+against Pinocchio. A recorded chain lets ``generate`` run without importing Pinocchio. How the geometry is
+identified, when the record is trusted, and where the limits come from: docs/design/robot.md, "The robot
+model".
 """
 
 from __future__ import annotations

@@ -1,36 +1,10 @@
 """Error sources of the simulated robot: every way the sim differs from what the pipeline believes.
 
-The pipeline plans with the *nominal* UR5 URDF, the taught hole and a grid of hole positions. The simulated
-robot is a particular, slightly different, robot:
-
-* **Kinematic calibration error** (``link_mm``, ``joint_offset_deg``): every body offset of the chain
-  (shoulder … tool0) is displaced by ``link_mm`` in a seeded random direction, and every joint's zero is
-  rotated by a seeded Gaussian offset of standard deviation ``joint_offset_deg`` (so robots differ in the size
-  of their error as well as in its direction). A joint zero offset ``δ`` is put into the model as a rotation
-  of the child body about its own joint axis: the encoder reads ``q`` while the link stands at ``q + δ``,
-  exactly like a mis-calibrated zero.
-* **Hole-position error** (``hole_estimate_mm``): the block is placed ``hole_estimate_mm`` away (horizontal,
-  seeded direction) from where the pipeline is told the hole is. The direction is a deterministic function of
-  (seed, hole position), so it does not depend on the order in which holes are visited. A square hole is
-  also turned about the vertical by up to ``hole_yaw_deg`` (seeded, uniform; a round hole has no yaw).
-* **Sensor** (``force_noise_n``, ``torque_noise_nm``, ``force_bias_n``, ``force_drift_n_per_s``): white
-  Gaussian noise on every 100 Hz FT300 sample, added in code (MuJoCo does not apply ``<sensor noise>``); a
-  constant bias per robot and a linear drift per episode, both seeded (:mod:`dmpctl.sim.sensor`).
-* **Grasp compliance** (``grasp_compliance_deg_per_nm``): the peg may turn a little in the gripper's fingers
-  under a moment (two hinges at the grip, :mod:`dmpctl.sim.scene`); 0 holds it rigidly.
-
-Why the kinematic error matters only away from the taught hole: the demonstrations are recorded on the
-*true* (simulated) robot and converted to task space with the *nominal* model, so at the taught hole the
-nominal model's error cancels exactly (replaying the demonstrated joints reaches the true hole). For a new
-hole, nominal IK of ``taught goal + Δ`` lands at ``true hole + e(Δ)`` with ``e`` growing roughly linearly in
-``|Δ|`` (the error's change with configuration): the generalisation error grows with distance, as in the
-thesis. Measured with the defaults: ``DEFAULTS_NOTE`` below and ``tests/sim/test_sim_errors.py``.
-
-The calibration defaults are not measurements of a particular UR5: they were chosen so that the simulated
-position control reproduces the thesis's success rates (100 % at 30 mm, 62.5 % at 90 mm, 0 % at 150 mm),
-within the range an uncalibrated UR shows. ``SimErrors.scaled`` makes a robot with all calibration errors
-larger or smaller, to see how the result depends on that choice (README, "How the result depends on the
-error magnitude").
+Kinematic calibration error, the hole-position (and yaw) estimate error, sensor noise, bias and drift, and
+grasp compliance, all seeded. The calibration defaults are a choice, not a measurement of a UR5: they make
+simulated position control reproduce the thesis's rates; ``SimErrors.scaled`` varies them. Why each matters
+and how the defaults were chosen: docs/design/simulated-cell.md, "Error sources in the code", and
+docs/design/results.md.
 """
 
 from __future__ import annotations

@@ -1,37 +1,10 @@
 """The scripted teacher: human-like kinesthetic demonstrations of the peg-in-hole task.
 
-Two layers:
-
-* :func:`demonstration_path` is the *intended* motion of the peg tip in the robot base frame, the way a person
-  guides an arm in free drive (what the fixtures synthesise, and what the simulated teacher follows):
-  a start pose of its own 150–260 mm beside and 120–200 mm above the hole with the tool tilted a few degrees;
-  a curved transport (a quadratic Bézier that bulges to the person's preferred side and up) on a skewed,
-  bell-shaped speed profile (minimum jerk, Flash & Hogan 1985, on a warped time: human reaching profiles are
-  skewed); a pause 20 mm above the rim and a straight descent that inserts the tip ``INSERT_DEPTH`` below
-  the rim (``descent="direct"``, the fixtures), or a pause beside the hole, touch-down, slide and insertion to
-  the bottom (``descent="touch"``, the simulated teacher, below); 8–11 Hz physiological tremor of ~0.15 mm in
-  free motion; 6–12 s of motion with 0.3–0.6 s of idle at both ends (what convert trims).
-* :func:`teach` makes that motion happen on the simulated arm (:class:`dmpctl.drivers.sim.SimDriver`). A
-  person moving the real arm sees the *true* hole and feels the *true* arm, so the path is aimed at the
-  simulated (true) hole and turned into joints with **the simulation's own kinematics** (:class:`TrueTipIK`:
-  the MuJoCo model, calibration errors included, Gauss–Newton on the peg-tip site, warm-started every period
-  so the branch never changes). No nominal model is involved; what is left at the hole is the servo's
-  tracking lag (≈0.2 mm in fast motion, ~0.01 mm in the slow insertion). The joints are streamed at 100 Hz
-  through ``servo`` with the path's velocity as feed-forward, and the driver samples joints at 125 Hz and the
-  FT300 at 100 Hz.
-
-Forces are not scripted, they come from MuJoCo's contacts; the person's hand is a spring–damper
-(:class:`Hand`) on top of the position-controlled arm, so contact forces make the tool give way as a hand
-does. The way people insert a peg they cannot see well (``descent="touch"``, what :func:`teach` does): come
-down *beside* the hole on the side they approach from, touch the top surface and press a few newtons
-(``Hand.touch``), slide towards the hole keeping that press until the peg drops over the chamfer into the
-bore, push it down and **seat it on the bottom** of the blind hole (``Hand.seat``, a few newtons more), then
-let go. Why seat it: the hole has a bottom (``HOLE_DEPTH``), and a person inserting a peg into a blind hole
-pushes it home — the bottom is the one place where "inserted" is felt, not guessed. So the recorded force
-carries real features, and the learned force profile with them: the press while sliding on the surface (fz
-of a few newtons, friction laterally), almost nothing while the peg slides down the 0.9 mm-clearance bore,
-and the seating push at the end. (Leaning on one wall to rub it with friction was tried and dropped: with
-the stiff position-controlled arm the peg chattered against the wall.)
+:func:`demonstration_path` is the intended motion of the peg tip, the way a person guides an arm in free
+drive; :func:`teach` makes it happen on the simulated arm through the simulation's own (true) kinematics, the
+hand a spring–damper on the position-controlled arm, so forces come from MuJoCo's contacts. How a person's
+motion and insertion are modelled, and why the peg is seated on the bottom: docs/design/simulated-cell.md,
+"The scripted teacher".
 """
 
 from __future__ import annotations

@@ -1,32 +1,8 @@
 """The controller behind the UR emulator: a kinematic UR5, its safety state, and ur_rtde's control script.
 
-What the real controller does that matters to a client, modelled per controller cycle (8 ms CB3, 2 ms
-e-series), with the reasons for each choice:
-
-* **ur_rtde's control script** (uploaded to the script port) is not interpreted as URScript. It is a loop
-  over a register protocol: the client writes a command number to ``input_int_register_0`` and its
-  arguments to the input double/int registers (an RTDE input recipe per command); the script answers on
-  ``output_int_register_0`` — 1 ready for a command, 2 done with it — and returns values in output registers
-  (``output_double_register_0`` the step time, ``output_int_register_1`` is-steady). Real-time commands
-  (servoJ) are taken every cycle and answered with "ready"; others run once until the client clears the
-  command (writes 0). Command 255 ends the script. :class:`ControlScript` reads the uploaded text for the
-  register offset and for which command handlers it contains (a command whose handler the version filter
-  of ur_rtde removed, such as ``get_steptime`` before PolyScope 5.4, does nothing here either). A command
-  this emulator does not model stops the program with a message: it never pretends to have done it.
-* **servoj** tracks its target through a first-order lag with time constant ``lookahead_time / 2`` (50 ms
-  at ur_rtde's default 0.1 s; a real UR lags its servoj targets by a few cycles plus the lookahead
-  smoothing), with the joint speed clipped at π rad/s. **movej** follows a trapezoidal profile of the
-  leading joint (all joints synchronised) and blocks the script until it ends. **servo_stop** / **stopj**
-  decelerate to rest at the given rate. **teach_mode** hands the arm to an operator whose hand swings the
-  shoulder pan joint, ``q0 + A/2 (1 − cos 2πt/P)``, so a recording starts from rest and moves.
-* **The wrench** (``actual_TCP_force``: force on the tool, base axes, torque about the TCP) comes from a
-  contact model of a flat block with one hole at the peg tip (the TCP): below the flat top a spring pushes
-  up, on the 45° chamfer around the hole along the chamfer's normal (up and towards the axis), inside the
-  hole the wall pushes the peg back towards the axis and the bottom pushes up; stiffness 20 kN/m (the arm's and the
-  block's compliance in series: a position-controlled arm pressing on a rigid block). A constant bias (the
-  CB3's joint-current estimate is never zero) until ``zero_ftsensor`` tares it, plus seeded Gaussian noise.
-* **Safety**: a force above the protective-stop limit (150 N, UR's default) raises a protective stop:
-  safety status bit 2, the arm halts, the program stops.
+Modelled per controller cycle (8 ms CB3, 2 ms e-series): ur_rtde's register protocol (not URScript), servoj,
+movej, stops and teach mode, a contact model for the wrench, the protective stop. What is modelled and why:
+docs/design/real-robot.md, "The controller behind the emulator".
 """
 
 from __future__ import annotations

@@ -1,52 +1,10 @@
 """The DMP lecture's square-peg procedure: search for the hole, find the point of maximum insertion without
 rotating the peg, align it about the local Z, the global Z and the local Y axis, insert.
 
-Phases (the log's ``phase`` column, :data:`dmpctl.control.loop.PHASES`):
-
-1. **approach**, **search** — as :mod:`.search`: the trajectory under the hybrid controller until the peg
-   touches, then the spiral under a constant press until the tip drops ``drop_m`` (0.5 mm) below the
-   surface it touched (a candidate).
-2. **max_insert** — "the point of maximum insertion without rotating": the tool turns laterally compliant
-   (K = 0) under the press ``press_n``, its orientation held, so the chamfer pushes the peg to where it goes
-   deepest; a square peg turned by more than the bore allows (±5.4°, :func:`dmpctl.pegs.square_yaw_tolerance_rad`)
-   ends up centred with its corners on the four chamfer faces (0.9 mm deep at 15°). The phase ends when the
-   tip has gone no deeper by ``settle_band_m`` for ``settle_s``, or once the peg is in the bore (deeper than
-   both chamfers, :attr:`dmpctl.pegs.Peg.chamfer_depth_m`). It is also where the peg touched first: a peg
-   that lands in the chamfer turned sits below the surface it would have to drop from, so no spiral would
-   find it. On the chamfer means deeper than ``drop_m`` below the first touch, or a twist about the peg's
-   axis above ``twist_nm`` (0.02 N·m: the flat top gave at most 0.01 under the press, a peg turned by up to
-   ~14° on the chamfer 0.04–0.05); otherwise the spiral search starts (or, after a spiral's candidate, goes
-   on: the rim's edge only).
-3. **align_local_z**, **align_global_z**, **align_local_y** — one orientation-admittance phase each: the
-   torque about the tool point, projected on the phase's axis (the tool's z, the base's z, the tool's y),
-   turns the peg about that axis only (:meth:`dmpctl.control.admittance.RotationalAdmittance.step` with an
-   axis: torque → angular velocity → the offset rotation, on SO(3)); press and lateral compliance go on,
-   the peg held no more than ``bore_stop_m`` into the bore. The chamfer's faces push a turned peg's corners
-   back towards the hole's sides, so the torque about z points to the aligned yaw. A phase ends when the
-   torque about its axis has stayed inside the dead-band for ``settle_s`` (nothing left to correct), when the
-   peg drops into the bore during a z phase (the turn that let it in is done), or after ``max_phase_s`` on
-   the chamfer, ``bore_phase_s`` in the bore.
-4. **insert** — as :mod:`.search` (the trajectory's time index runs on, the demonstrated depth below the
-   measured surface), with the rotational admittance going on from the orientation the alignment found.
-
-Gains and their reasons (:class:`AlignSettings`):
-
-* **on the chamfer** (``chamfer_gains``): what turns the peg is what is left of the chamfer's torque after
-  the friction at the corners: measured 10–50 mN·m under 20 N of press (about 12 mN·m at 15°, where the
-  corners' friction levers nearly cancel the push, 40–55 mN·m at 9–14°). D = 0.2 N·m·s/rad turns it at
-  2–11 °/s (at most 0.2 rad/s), 10° in 1–3 s. So low a damping is stable only because nothing stiff resists
-  the turn: the press is force-controlled, and turning towards the hole's yaw lets the peg slide down the
-  chamfer; the torque comes from the press, not from the angle. Dead-band 5 mN·m: 1.5 standard deviations
-  of the FT300's torque noise after the 15 Hz low-pass (≈ 3.3 mN·m; zero-mean noise above it turns the peg
-  by a random walk of ~0.1° in 5 s); J = 1e-4 kg·m² (J/D = 0.5 ms, below the period: a pure damper); at
-  most 25° in all (:data:`MAX_TURN_RAD`).
-* **in the bore** (``bore_gains``, and the insertion): the bore's walls block a turn, and then what resists
-  it is the arm's stiffness about the tool point (~2000–4000 N·m/rad): the sampled loop needs ``k dt / D < 2``
-  and takes the hybrid's rotational gains (D = 40, :func:`dmpctl.control.admittance.default_rotational_gains`);
-  with D = 0.2 its gain would be ~150. A z phase that starts in the bore, and the local-y phase (a tilt is
-  always resisted by the walls), use these.
-* **press** 20 N: the turning torque grows with it, the guard (60 N) is far, the sensor's 0.1 N noise is
-  0.5 %.
+Each phase is one value of the log's ``phase`` column; the alignment phases are orientation-admittance
+phases, with gains of their own on the chamfer (driven by the chamfer's torque) and in the bore (the arm's
+stiffness resists the turn). The phases, their end criteria and the reasons for the gains:
+docs/design/execution.md, "The align strategy: phases and gains".
 """
 
 from __future__ import annotations

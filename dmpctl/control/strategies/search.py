@@ -1,65 +1,10 @@
 """The lecture's engineering solution for peg-in-hole: approach, contact detection, search, insertion.
 
-Phases (the log's ``phase`` column), each tick one of:
-
-1. **approach** — the DMP trajectory under the hybrid controller (:mod:`.hybrid`), the contact force
-   watched. *Contact* is a sustained axial force: the filtered ``fz`` above the learned profile by more than
-   ``contact_n`` (2 N) for ``contact_ticks`` (30 ms), while the tool is still above the hole's rim. 2 N is
-   20 standard deviations of the FT300's 100 Hz noise after the 15 Hz low-pass (0.07 N) and 6× the tool's
-   inertial forces in free motion (≤ 0.3 N), and low enough that the trajectory, still descending, has not
-   yet pressed the peg into the surface (at contact the force grows by ≈ 1 N per 10 ms, and the 60 N guard is
-   far). At contact the trajectory's time index stops. If the trajectory ends above the rim without contact,
-   the tool moves down under force control until it touches. Which contact is the surface's: given the
-   task's insertion depth ``depth_m`` (``execute --insert-depth``; in the simulation the teacher seats the
-   peg on the bottom of the 30 mm blind hole), the rim lies that far above the plan's goal, to within the
-   nominal model's vertical error (≤ 2.3 mm at 150 mm, measured), hence the ``rim_band_m`` (3 mm) below it
-   in which a contact still counts; and from ``touch_above_m`` (4 mm) above the rim to that band the descent
-   is slowed to ``touch_speed_m_s`` (10 mm/s; the time index slowed as by phase stopping: impact forces grow
-   with the speed at which the peg meets the chamfer). Without a depth (the default) a contact is the
-   surface's while the plan still has more than ``gate_m`` (5 mm) to descend (a peg on the bottom, at the
-   plan's end, is not searching), and nothing is slowed.
-2. **search** — a constant downward contact force ``press_n`` (7 N, ConnTact's spiral force: well above the
-   detection threshold, a fraction of the guard) under force control in z (admittance with K = 0 and the
-   force as reference), while the tool moves over the surface to new goal positions produced by a DMP
-   *without forcing term* — the second-order point attractor ``tau z' = alpha_z (beta_z (g - y) - z),
-   tau y' = z`` (:class:`PointAttractor`, integrated exactly) — following an Archimedean spiral
-   ``r = b phi``, ``b = pitch / 2 pi``, around the contact point, or (``pattern="random"``, the lecture's
-   stochastic variant) random goals ``x0 + eps`` uniform in the search disc, a new one whenever the
-   attractor has reached the last. Laterally the tool is held to the attractor by a spring (``lateral_k``,
-   2000 N/m: the sliding friction, 0.3 × 7 N, delays it by 1 mm, while a chamfer's ≈ 3 N lateral push still
-   moves it 1.5 mm towards the hole). In z the pressing admittance has D = ``press_damping`` (2000 N·s/m,
-   against the hybrid's 600): the force loop's gain ``k_arm dt / D`` on the stiff contact is ≈ 0.5 instead
-   of ≈ 1.7 (≈ 2 is its stability bound), so the pressed peg does not chatter. The spiral runs at
-   ``speed_m_s`` = 5 mm/s: crossing the 1 mm chamfer then takes ≥ 0.2 s, in which the unsupported peg
-   sinks ≥ 0.7 mm (7 N / 2000 N·s/m = 3.5 mm/s): the height criterion fires before the peg has passed.
-   *Pitch* (:func:`default_pitch`): the peg is caught by the chamfer when its axis is within the capture
-   radius ``c + h`` of the hole's axis (radial clearance c = 0.9 mm + chamfer h = 1 mm = 1.9 mm; capture
-   width 3.8 mm); every point of the disc lies within ``pitch/2`` of the spiral, so a pitch of ``c + h``
-   passes every hole within 0.95 mm — about the clearance, where the peg falls straight in — and half the
-   capture width leaves the margin the dynamics need. (ConnTact: 2→12 mm at 0.15 Hz; Franka Robothon:
-   0.5 mm/turn at 1 turn/s.)
-3. **found**, two criteria in turn:
-
-   * *height*: the tip drops ``drop_m`` (0.5 mm) below the surface height measured at contact. The peg
-     pressed on the flat top sinks < 0.05 mm, so 0.5 mm is far outside it; on the 45° chamfer a drop of
-     0.5 mm puts the peg's axis within 1.4 mm of the hole's: inside the capture radius. The attractor is then
-     stopped where it is;
-   * *lateral force*: the tool turns laterally compliant (K = 0), and the chamfer's reaction — a lateral
-     force towards the hole's axis, unlike sliding friction, which opposes the motion — must carry the peg
-     into the bore: the tip ``confirm_m`` (1.5 mm, past the 1 mm chamfer: only possible inside the bore) below
-     the surface within ``confirm_s``. Otherwise the candidate was the chamfer's edge only; the search goes
-     on where it stopped.
-4. **insertion** — the trajectory's time index runs on from where it stopped, the search displacement added
-   to it, under the hybrid controller (laterally compliant, z spring), slowed to ``seat_speed_m_s`` (4 mm/s:
-   at the plan's 9 mm/s the peg met the bottom with 20–40 N in a 10 ms message) over the last
-   ``touch_above_m`` above the seat (the bottom, ``depth_m`` below the measured rim: a first touch on the top
-   is the rim, one on the chamfer lies 0–1 mm below it and counts as 0.5 mm), then the settle. The plan's own
-   end is kept: a seated peg's depth is the bottom's. ``max_depth_shift_m`` > 0 moves the end to ``depth_m``
-   below the measured rim instead (a through hole, where no bottom stops the peg), by at most that much.
-
-The search ends without success (stop ``search_timeout``) after ``time_limit_s`` or when the spiral leaves
-``radius_m``. :meth:`Search.result` records contact time and height, the search time and path length, the
-displacement where the hole was found, and the candidates rejected.
+The approach runs under the hybrid controller until a sustained axial force says the peg touches the
+surface; a constant press then holds it on the surface while a DMP without forcing term follows a spiral
+(or random goals) until the tip drops into the hole, confirmed by the chamfer carrying it past the chamfer;
+then the insertion. Each phase's criteria and why each number is what it is: docs/design/execution.md,
+"The search strategy: phases, criteria, numbers".
 """
 
 from __future__ import annotations
