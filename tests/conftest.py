@@ -6,9 +6,7 @@ import signal
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from dmpctl.cli import cli
+from helpers.cli import DEMOS, run_cli, tiny_plan
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -18,15 +16,6 @@ def pytest_configure(config: pytest.Config) -> None:
     signal) is reset to the default on exec, so the commands the tests start get Python's own again."""
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
-ROOT = Path(__file__).resolve().parent.parent
-DEMOS = sorted((ROOT / "fixtures" / "demos").glob("demo_*.csv"))
-
-
-def run_cli(*args: str) -> tuple[int, str, str]:
-    result = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-    return result.exit_code, result.stdout, result.stderr
 
 
 @pytest.fixture(scope="session")
@@ -46,15 +35,6 @@ def pipeline(tmp_path_factory) -> dict[str, Path]:
     return {"base": base, "task": task, "model": model, "holes": holes}
 
 
-def tiny_plan():
-    """The smallest study that still pairs strategies: robot 0, teacher 1, two holes at 30 mm, two demos."""
-    from dmpctl.stages.pipeline import StudySettings
-    from dmpctl.stages.sweep import SweepPlan
-
-    settings = StudySettings(demos=2, radii_mm=(30.0,), per_circle=2, scaling="none")
-    return SweepPlan((0,), (1,), ("positional", "hybrid"), settings)
-
-
 @pytest.fixture(scope="session")
 def tiny_sweep(tmp_path_factory) -> Path:
     """:func:`tiny_plan` swept from scratch in this process (the reference every other run must equal)."""
@@ -62,12 +42,4 @@ def tiny_sweep(tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("sweep") / "reference"
     sweep(out, tiny_plan(), workers=1)
-    return out
-
-
-def with_learned_cells(reference: Path, out: Path) -> Path:
-    """A new sweep directory holding the reference's learned cells (so a test runs episodes, not learning)."""
-    import shutil
-
-    shutil.copytree(reference / "cells", out / "cells")
     return out

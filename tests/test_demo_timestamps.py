@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-from conftest import DEMOS
+from helpers.cli import DEMOS
 from scipy.spatial.transform import Rotation
 
 from dmpctl.cli import cli

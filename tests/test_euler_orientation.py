@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from click.testing import CliRunner
-from conftest import DEMOS
+from helpers.cli import DEMOS
 
 from dmpctl.cli import cli
 from dmpctl.scenario import UR_JOINTS

@@ -9,11 +9,9 @@ the strategy reports.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers.sim import vertical_path
 
 from dmpctl import pegs, scenario
 from dmpctl.control.loop import PHASES, Safety, execute
@@ -24,9 +22,6 @@ from dmpctl.drivers.sim import SimDriver
 from dmpctl.robot.model import RobotModel
 from dmpctl.sim import insertion
 from dmpctl.sim.errors import SimErrors
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "sim"))
-from simtools import vertical_path  # noqa: E402
 
 YAW = np.radians(10.0)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_loop import CLEARANCE, RIM, PointMassTool, descent, run_positional
+from helpers.loop import CLEARANCE, RIM, PointMassTool, descent, run_positional
 
 from dmpctl import scenario
 from dmpctl.control.loop import PHASE_SEARCH, PHASE_TARE, ExecutionLog, Safety, execute

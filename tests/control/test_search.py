@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_loop import CLEARANCE, RIM, PointMassTool, descent, run_hybrid
+from helpers.loop import CLEARANCE, RIM, PointMassTool, descent, run_hybrid
 
 from dmpctl import scenario
 from dmpctl.control import strategies

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dmp_demos import (
+from helpers.dmp_demos import (
     bump_demo,
     criterion,
     peg_demo,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dmp_demos import peg_demo, realistic_demo, realistic_model, relative_rmse
+from helpers.dmp_demos import peg_demo, realistic_demo, realistic_model, relative_rmse
 
 from dmpctl.dmp import (
     Formulation,

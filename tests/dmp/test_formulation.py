@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from dmp_demos import (
+from helpers.dmp_demos import (
     bump_demo,
     realistic_model,
     unforced_model,

@@ -13,7 +13,7 @@ import subprocess
 import sys
 
 import numpy as np
-from dmp_demos import peg_demo
+from helpers.dmp_demos import peg_demo
 from scipy.linalg import expm
 
 from dmpctl.dmp import Formulation, fit, rollout

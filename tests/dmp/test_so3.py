@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_quaternion import demo, random_quats, random_rotvec
+from helpers.rotations import demo, random_quats, random_rotvec
 
 from dmpctl.dmp import quaternion as qd
 from dmpctl.dmp import so3

@@ -8,7 +8,7 @@ import threading
 
 import numpy as np
 import pytest
-from emulator import emulator
+from helpers.emulator import emulator
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 

@@ -14,7 +14,7 @@ import subprocess
 import numpy as np
 import pandas as pd
 import pytest
-from gendirs import write_generate_dir
+from helpers.gendirs import write_generate_dir
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rosbags.highlevel import AnyReader

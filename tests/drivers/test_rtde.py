@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 import pytest
-from emulator import emulator, opt
-from gendirs import write_generate_dir
+from helpers.emulator import emulator, opt
+from helpers.gendirs import write_generate_dir
 
 from dmpctl.control.loop import Safety, execute
 from dmpctl.control.plan import JointTrajectory, Plan

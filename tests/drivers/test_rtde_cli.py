@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from emulator import emulator, opt
-from gendirs import write_generate_dir
+from helpers.emulator import emulator, opt
+from helpers.gendirs import write_generate_dir
 
 from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel

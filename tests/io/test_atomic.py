@@ -53,7 +53,7 @@ def test_the_umask_is_read_and_left_as_it_was(tmp_path):
 
 def test_fit_and_generate_outputs_are_group_readable(tmp_path, pipeline):
     """End to end: model, figures and every generate output carry 0666 & ~umask, not 0600."""
-    from conftest import run_cli
+    from helpers.cli import run_cli
 
     with umask(0o002):
         code, _, err = run_cli("fit", *sorted(pipeline["task"].glob("*.csv")), "--out", tmp_path / "m.json")

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import DEMOS, run_cli
+from helpers.cli import DEMOS, run_cli
 
 from dmpctl.io.lock import OutputLocked, lock_path, output_lock
 

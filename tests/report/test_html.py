@@ -13,7 +13,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import matplotlib.image as mpimg
-from conftest import run_cli
+from helpers.cli import run_cli
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync")  # fmt: skip

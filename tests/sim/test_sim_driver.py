@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from simtools import nominal_scene, pin_model, pin_tool0_in_base, vertical_path
+from helpers.sim import nominal_scene, pin_model, pin_tool0_in_base, vertical_path
 
 from dmpctl import scenario
 from dmpctl.drivers.sim import SimDriver

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from simtools import nominal_scene, pin_model, pin_tool0_in_base
+from helpers.sim import nominal_scene, pin_model, pin_tool0_in_base
 
 from dmpctl import scenario
 from dmpctl.sim import scene as S

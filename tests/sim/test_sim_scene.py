@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from simtools import nominal_scene, pin_model, pin_tool0_in_base, vertical_path
+from helpers.sim import nominal_scene, pin_model, pin_tool0_in_base, vertical_path
 
 from dmpctl import scenario
 from dmpctl.drivers.sim import SimDriver

@@ -13,7 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from simtools import vertical_path
+from helpers.sim import vertical_path
 
 from dmpctl import pegs, scenario
 from dmpctl.drivers.sim import SimDriver

@@ -99,7 +99,7 @@ def _search_log(run, hole: dict, field_mm: np.ndarray, t: np.ndarray) -> None:
     """A successful search episode as execute writes it, whose commands carry the correction ``field_mm``."""
     import json
 
-    from test_evaluate import write_log
+    from helpers.execlogs import write_log
 
     from dmpctl.stages.execute import LOG_COLUMNS
 
@@ -125,7 +125,7 @@ def test_generate_with_corrections_moves_every_hole_by_the_field(pipeline, tmp_p
     40-hole grid ends at its hole moved by that field (forward kinematics of the written joints)."""
     import json
 
-    from conftest import run_cli
+    from helpers.cli import run_cli
 
     from dmpctl.io.tables import read_table
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import run_cli
+from helpers.cli import run_cli
+from helpers.execlogs import write_log
 from scipy.stats import binomtest
-from test_evaluate import write_log
 
 from dmpctl.io.runplan import read_run_plan, write_run_plan
 

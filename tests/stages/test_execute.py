@@ -16,52 +16,16 @@ import mujoco
 import numpy as np
 import pandas as pd
 import pytest
+from helpers.execute import descent, write_sim_generate_dir
 
 from dmpctl import scenario
 from dmpctl.io.schema import read_json
-from dmpctl.io.tables import table_to_csv
-from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
 from dmpctl.sim.errors import SimErrors
 from dmpctl.sim.insertion import LATERAL_TOL_M, MIN_DEPTH_M
 from dmpctl.sim.scene import Q_REF, Scene, solve_tip_ik
 from dmpctl.stages.evaluate import evaluate
 from dmpctl.stages.execute import classify, execute_sim, plan_jobs, taught_hole_true
-
-DT = 0.01
-
-
-def _descent(robot: RobotModel, goal: np.ndarray, R: np.ndarray, q_ref: np.ndarray, T: float = 4.0):
-    n = int(round(T / DT)) + 1
-    t = DT * np.arange(n)
-    u = t / T
-    s = u**3 * (10 - 15 * u + 6 * u**2)
-    start = goal + np.array([0.0, 0.0, 0.12])
-    P = start + (goal - start) * s[:, None]
-    Q = ik_path(robot, P, R, ik(robot, P[0], R, q_ref))
-    Qd = np.gradient(Q, DT, axis=0)
-    Qd[0] = Qd[-1] = 0.0
-    cols = {"t": t} | {j: Q[:, i] for i, j in enumerate(scenario.UR_JOINTS)}
-    cols |= {f"{j}_vel": Qd[:, i] for i, j in enumerate(scenario.UR_JOINTS)}
-    return pd.DataFrame(cols)
-
-
-def write_generate_dir(out: Path, holes: list[dict], trajectories: dict[str, pd.DataFrame], goal, R) -> Path:
-    """A minimal generate output: manifest.json, the trajectory CSVs, a zero force profile."""
-    out.mkdir(parents=True, exist_ok=True)
-    for name, df in trajectories.items():
-        (out / name).write_text(table_to_csv(df, "trajectory"))
-    t = next(iter(trajectories.values()))["t"].to_numpy()
-    force = pd.DataFrame({"t": t, "fx": 0.0 * t, "fy": 0.0 * t, "fz": 0.0 * t})
-    (out / "force.csv").write_text(table_to_csv(force, "force"))
-    manifest = {
-        "format": "dmpctl.manifest", "version": 1, "model": {"path": "test", "sha256": "0" * 64}, "space": "joint",
-        "joint_names": list(scenario.UR_JOINTS), "dt": DT, "taught_goal": [float(v) for v in goal],
-        "goal_rotation": np.asarray(R).tolist(), "force_profile": "force.csv", "trajectories": holes,
-        "refused": [], "unreachable": [], "provenance": {"tool": "test", "command": "test"},
-    }  # fmt: skip
-    (out / "manifest.json").write_text(json.dumps(manifest))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -78,11 +42,15 @@ def grid(tmp_path_factory, robot):
     holes, trajs = [], {}
     for hid, (r, a) in enumerate([(30.0, 0.0), (30.0, 180.0), (150.0, 45.0), (150.0, 270.0)], start=1):
         g = goal + r / 1000 * np.array([np.cos(np.deg2rad(a)), np.sin(np.deg2rad(a)), 0.0])
-        trajs[f"hole_{hid}.csv"] = _descent(robot, g, R, q_taught)
+        trajs[f"hole_{hid}.csv"] = descent(robot, g, R, q_taught)
         holes.append({"hole_id": hid, "radius_mm": r, "angle_deg": a, "x": float(g[0]), "y": float(g[1]),
                       "z": float(g[2]), "file": f"hole_{hid}.csv", "samples": 401, "duration_s": 4.0})  # fmt: skip
     base = tmp_path_factory.mktemp("grid")
-    return {"dir": write_generate_dir(base / "holes", holes, trajs, goal, R), "errors": errors, "goal": goal}
+    return {
+        "dir": write_sim_generate_dir(base / "holes", holes, trajs, goal, R),
+        "errors": errors,
+        "goal": goal,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +119,7 @@ def test_episode_does_not_depend_on_the_worker(grid, grid_run, tmp_path):
 def lateral(tmp_path_factory, robot):
     """An ideal robot; one trajectory into the taught hole; the manifest moves the 8 holes 1.5 mm away."""
     goal = np.asarray(scenario.TAUGHT_GOAL)
-    df = _descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
+    df = descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
     holes = []
     for k in range(8):
         a = 45.0 * k
@@ -159,7 +127,7 @@ def lateral(tmp_path_factory, robot):
         holes.append({"hole_id": k + 1, "radius_mm": 1.5, "angle_deg": a, "x": float(g[0]), "y": float(g[1]),
                       "z": float(g[2]), "file": "taught.csv", "samples": len(df), "duration_s": 4.0})  # fmt: skip
     base = tmp_path_factory.mktemp("lateral")
-    return write_generate_dir(base / "holes", holes, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
+    return write_sim_generate_dir(base / "holes", holes, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
 
 
 def test_hybrid_recovers_a_lateral_error_position_control_does_not(lateral, tmp_path):
@@ -229,10 +197,10 @@ def test_the_criterion_is_the_true_hole_not_the_planned_depth():
 def test_an_insertion_short_of_the_demonstrated_depth_is_a_success(tmp_path, robot):
     """Ideal robot, the taught hole, a trajectory that stops 15 mm deep (75 % of 20, half the seated 30)."""
     goal = np.asarray(scenario.TAUGHT_HOLE_TOP) - [0.0, 0.0, 0.015]
-    df = _descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
+    df = descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
     holes = [{"hole_id": 1, "radius_mm": 0.0, "angle_deg": 0.0, "x": float(goal[0]), "y": float(goal[1]),
               "z": float(goal[2]), "file": "hole_1.csv", "samples": len(df), "duration_s": 4.0}]  # fmt: skip
-    gen = write_generate_dir(tmp_path / "holes", holes, {"hole_1.csv": df}, goal, scenario.TOOL_DOWN)
+    gen = write_sim_generate_dir(tmp_path / "holes", holes, {"hole_1.csv": df}, goal, scenario.TOOL_DOWN)
     rows = execute_sim(gen, tmp_path / "runs", strategy="positional", workers=1, errors=SimErrors.none())
     assert rows[0]["success"] and rows[0]["depth_mm"] == pytest.approx(15.0, abs=0.3)
     doc = read_json(tmp_path / "runs" / "positional" / "hole_1.json", "execlog")
@@ -259,10 +227,10 @@ def test_trajectories_taught_at_another_hole_are_refused(tmp_path, robot):
     from dmpctl.errors import DataError
 
     goal = np.array([0.35, -0.35, 0.08])
-    traj = _descent(robot, goal, scenario.TOOL_DOWN, np.array([0.6, -1.4, 2.0, -2.17, -1.5708, 2.2]), T=1.0)
+    traj = descent(robot, goal, scenario.TOOL_DOWN, np.array([0.6, -1.4, 2.0, -2.17, -1.5708, 2.2]), T=1.0)
     hole = {"hole_id": 1, "radius_mm": 0.0, "angle_deg": 0.0, "x": 0.35, "y": -0.35, "z": 0.08,
             "file": "hole_1.csv", "samples": len(traj), "duration_s": 1.0}  # fmt: skip
-    d = write_generate_dir(tmp_path / "holes", [hole], {"hole_1.csv": traj}, goal, scenario.TOOL_DOWN)
+    d = write_sim_generate_dir(tmp_path / "holes", [hole], {"hole_1.csv": traj}, goal, scenario.TOOL_DOWN)
     with pytest.raises(DataError, match=r"manifest.json: taught goal .* 36\d mm beside .* record --sim"):
         execute_sim(d, tmp_path / "runs", strategy="positional", workers=1)
     assert not (tmp_path / "runs").exists()

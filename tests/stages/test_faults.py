@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from test_execute import _descent, write_generate_dir
+from helpers.execute import descent, write_sim_generate_dir
 
 from dmpctl import scenario
 from dmpctl.control.loop import DEFAULT_FREEZE_SAMPLES, DEFAULT_MAX_WRENCH_AGE_S
@@ -31,14 +31,14 @@ ERRORS = SimErrors.none().with_(force_noise_n=0.1, torque_noise_nm=0.005)
 def holes(tmp_path_factory):
     robot = RobotModel.load()
     goal = np.asarray(scenario.TAUGHT_GOAL)
-    df = _descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
+    df = descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
     entries = [
         {"hole_id": k, "radius_mm": 0.0, "angle_deg": 0.0, "x": float(goal[0]), "y": float(goal[1]),
          "z": float(goal[2]), "file": "taught.csv", "samples": len(df), "duration_s": 4.0}
         for k in (1, 2)
     ]  # fmt: skip
     base = tmp_path_factory.mktemp("faults")
-    return write_generate_dir(base / "holes", entries, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
+    return write_sim_generate_dir(base / "holes", entries, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers.cli import run_cli
 
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import UR_JOINTS

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import run_cli, with_learned_cells
+from helpers.cli import run_cli, with_learned_cells
 
 from dmpctl.io.schema import read_json
 

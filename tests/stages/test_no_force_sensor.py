@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import DEMOS, ROOT
+from helpers.cli import DEMOS, ROOT
 
 from dmpctl.io.schema import read_json
 from dmpctl.io.tables import read_table

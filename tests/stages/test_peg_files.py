@@ -7,7 +7,7 @@ import json
 import shutil
 
 import pytest
-from conftest import DEMOS, run_cli
+from helpers.cli import DEMOS, run_cli
 
 
 @pytest.fixture(scope="module")

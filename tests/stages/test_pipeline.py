@@ -15,7 +15,7 @@ from dmpctl.scenario import UR_JOINTS
 
 
 def test_convert_writes_one_task_csv_per_demo(pipeline):
-    from conftest import DEMOS
+    from helpers.cli import DEMOS
 
     outs = sorted(p.name for p in pipeline["task"].glob("*.csv"))
     assert outs == [p.name for p in DEMOS]

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
-from test_execute import _descent, write_generate_dir
+from helpers.cli import run_cli
+from helpers.execute import descent, write_sim_generate_dir
 
 from dmpctl import scenario
 from dmpctl.control.strategies.search import SearchSettings
@@ -35,14 +35,14 @@ SETTINGS = {"search": SearchSettings(depth_m=scenario.INSERT_DEPTH)}
 def far(tmp_path_factory) -> Path:
     robot = RobotModel.load()
     goal = np.asarray(scenario.TAUGHT_GOAL)
-    df = _descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
+    df = descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
     holes = []
     for k, a in enumerate((30.0, 120.0, 210.0, 300.0)):
         g = goal + OFFSET_M * np.array([np.cos(np.deg2rad(a)), np.sin(np.deg2rad(a)), 0.0])
         holes.append({"hole_id": k + 1, "radius_mm": 3.0, "angle_deg": a, "x": float(g[0]), "y": float(g[1]),
                       "z": float(g[2]), "file": "taught.csv", "samples": len(df), "duration_s": 4.0})  # fmt: skip
     base = tmp_path_factory.mktemp("far")
-    return write_generate_dir(base / "holes", holes, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
+    return write_sim_generate_dir(base / "holes", holes, {"taught.csv": df}, goal, scenario.TOOL_DOWN)
 
 
 def test_search_inserts_where_position_and_hybrid_control_do_not(far, tmp_path):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-from conftest import run_cli, tiny_plan, with_learned_cells
+from helpers.cli import run_cli, tiny_plan, with_learned_cells
 from scipy.stats import binomtest
 
 from dmpctl.io.schema import load_schema

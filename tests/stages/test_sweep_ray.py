@@ -12,7 +12,7 @@ import time
 import uuid
 from pathlib import Path
 
-from conftest import with_learned_cells
+from helpers.cli import with_learned_cells
 
 DMPCTL = str(Path(sys.executable).with_name("dmpctl"))
 BOUND_S = 300.0

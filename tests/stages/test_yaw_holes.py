@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers.cli import run_cli
 
 from dmpctl.errors import DataError
 from dmpctl.robot.model import RobotModel

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from emulator import random_loopback
+from helpers.emulator import random_loopback
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from emulator import WAIT_S, consistent, emulator, opt, until
+from helpers.emulator import WAIT_S, consistent, emulator, opt, until
 
 from dmpctl.robot.model import RobotModel
 from dmpctl.testing.ur_controller import CONTACT_STIFFNESS, WRENCH_BIAS
