@@ -3,8 +3,9 @@ pool), and one that keeps dying ends the run with one clear error."""
 
 from __future__ import annotations
 
-import gc
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -51,43 +52,52 @@ def test_one_worker_runs_in_this_process_in_order():
         run_tasks(abs, [1], lambda i, r: None, backend="dask")
 
 
-def slow_square(x: int) -> int:
-    import time
+# A command interrupted by Ctrl-C ends with os._exit (cli.main): no finalizers, no joins. Whatever of a pool
+# is still alive then leaves its semaphores registered with multiprocessing's resource tracker, which warns
+# of "leaked semaphore objects" on the user's terminal once the process is gone (seen in a CI run). So the
+# interrupted pool runs in a process of its own that ends that way, and its stderr is the observable.
+ENDS_LIKE_AN_INTERRUPTED_COMMAND = """
+import gc, os, threading, time
+from dmpctl.parallel import run_pool
 
-    time.sleep(0.2)
-    return x * x
+def stop(i, result):
+    raise KeyboardInterrupt
 
-
-def _semaphores_to_unlink() -> list[str]:
-    """Names of the named semaphores this process still has to unlink at exit (multiprocessing's registry)."""
-    from multiprocessing import synchronize, util
-
-    return [
-        f._args[0]
-        for f in list(util._finalizer_registry.values())
-        if f._callback is synchronize.SemLock._cleanup
-    ]
-
-
-def test_an_interrupted_pool_is_gone_when_the_interrupt_propagates():
-    # An interrupted command ends with os._exit (cli.main). A pool thread still releasing the pool's queues
-    # at that moment leaves a semaphore unlinked but registered, and the resource tracker then warns of a
-    # "leaked semaphore" on the user's terminal (seen in a CI run): everything must be over when we return.
-    import threading
-
-    threads, semaphores = set(threading.enumerate()), set(_semaphores_to_unlink())
-
-    def stop(i: int, result: int) -> None:
-        raise KeyboardInterrupt
-
-    interrupted = False
+if __name__ == "__main__":
+    threads = set(threading.enumerate())
     try:
-        run_pool(slow_square, list(range(20)), stop, 2)
-    except KeyboardInterrupt:  # not pytest.raises: its traceback would keep the pool's frames alive
-        interrupted = True
-    assert interrupted
-    assert [t.name for t in threading.enumerate() if t not in threads and not t.daemon] == []
-    # nothing of the pool is held any more: its queues are garbage (possibly in reference cycles, freed by the
-    # collector; at exit, multiprocessing's finalizers on this thread), their semaphores unlinked with them
-    gc.collect()
-    assert set(_semaphores_to_unlink()) <= semaphores
+        run_pool(time.sleep, [0.2] * 20, stop, 2)
+    except KeyboardInterrupt:
+        print("interrupted", flush=True)
+    print("threads left:", [t.name for t in threading.enumerate() if t not in threads and not t.daemon], flush=True)
+    gc.collect()  # the pool's queues may be garbage in reference cycles: freed, their semaphores unlinked
+    os._exit(0)
+"""
+
+# The same ending with a semaphore still alive: what the observable must report (else it tests nothing).
+LEAKS_A_SEMAPHORE = """
+import multiprocessing, os
+
+if __name__ == "__main__":
+    lock = multiprocessing.get_context("spawn").Lock()
+    os._exit(0)
+"""
+
+
+def _run_script(tmp_path: Path, source: str) -> subprocess.CompletedProcess:
+    script = tmp_path / "script.py"
+    script.write_text(source)
+    # capture_output waits for the resource tracker too: it holds the same stderr until it has warned
+    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+
+
+def test_an_interrupted_pool_is_gone_when_the_interrupt_propagates(tmp_path):
+    done = _run_script(tmp_path, ENDS_LIKE_AN_INTERRUPTED_COMMAND)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == ["interrupted", "threads left: []"]
+    assert "leaked" not in done.stderr, done.stderr
+
+
+def test_a_semaphore_left_alive_at_such_an_end_is_reported(tmp_path):
+    done = _run_script(tmp_path, LEAKS_A_SEMAPHORE)
+    assert "leaked semaphore" in done.stderr, done.stderr
