@@ -81,7 +81,25 @@ def test_a_pipe_gets_plain_text(capsys, monkeypatch):
     err = capsys.readouterr().err
     assert not BOX & set(err) and "\x1b" not in err
     assert err.splitlines()[-1] == "note: no force profile [fx, fy, fz]"
-    assert out._rich is None  # rich was never loaded for it
+
+
+def test_a_pipe_never_loads_rich():
+    """rich costs its import only where it draws: a command whose stderr is a pipe never imports it."""
+    script = (
+        "import sys\n"
+        "from dmpctl.output import Output, Table\n"
+        "table = Table(title='t')\n"
+        "table.add_column('a')\n"
+        "table.add_row('1')\n"
+        "Output().print(table)\n"
+        "Output().print('text', label='note')\n"
+        "print('rich' in sys.modules)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("FORCE_COLOR", "TTY_COMPATIBLE")}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines()[-1] == "note: text"  # it printed, plainly
+    assert done.stdout == "False\n"
 
 
 def test_force_color_asks_for_rich(capsys, monkeypatch):

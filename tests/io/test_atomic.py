@@ -90,17 +90,28 @@ def test_rewriting_a_directory_replaces_its_files_keeps_the_others_and_its_mode(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["holes"]
 
 
+def _renameat2_exchange(a: Path, b: Path) -> bool:
+    """Swap two directories with glibc's renameat2(AT_FDCWD, a, AT_FDCWD, b, RENAME_EXCHANGE); False where the
+    C library or the filesystem cannot."""
+    import ctypes
+
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2  # glibc >= 2.28
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2  # <fcntl.h>, <linux/fs.h>
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
 def test_the_directory_is_exchanged_in_one_step_where_the_system_can(tmp_path):
     """Where renameat2(RENAME_EXCHANGE) works (Linux on ext4, XFS, Btrfs, tmpfs), a rewrite is one exchange:
     `out` is a new directory (a reader holding the old one sees only old files); elsewhere the fallback
     replaced the files one by one in the same directory."""
-    from dmpctl.io.atomic import _exchange
-
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir()
     b.mkdir()
     (a / "x").write_text("a")
-    supported = _exchange(a, b)
+    supported = _renameat2_exchange(a, b)  # can this system exchange here? asked of the C library itself
     assert (b / "x").exists() == supported and (a / "x").exists() == (not supported)
 
     out = tmp_path / "out"

@@ -278,13 +278,11 @@ def test_a_recorded_chain_is_the_urdf_chain_bit_for_bit(which, tmp_path):
         urdf.write_text(SYNTH_URDF)
         kw = {"urdf": urdf, "base_frame": "l0", "tip_frame": "tip", "tcp": (0.01, -0.02, 0.05)}
         ref = RobotModel.load(**kw)
-    rec = RobotModel.load(**kw, recorded=_recorded(ref))
-    assert rec._pin is None  # built from the record, no Pinocchio yet
+    rec = RobotModel.load(**kw, recorded=_recorded(ref))  # no Pinocchio yet: test_a_model_from_its_record_…
     Q = np.random.default_rng(5).uniform(-2.0, 2.0, (50, ref.n))
     _same_kinematics(rec, ref, Q)
     for q in Q[:5]:
         np.testing.assert_allclose(rec.fk(q)[0], ref.fk_batch(q[None])[0][0], rtol=0, atol=1e-14)
-    assert rec._pin is not None
 
 
 def test_a_record_of_another_urdf_frame_or_tcp_is_not_used(tmp_path):
@@ -298,14 +296,55 @@ def test_a_record_of_another_urdf_frame_or_tcp_is_not_used(tmp_path):
     )
     urdf.write_text(moved)  # the robot changed after the record was made
     m = RobotModel.load(urdf, **kw, recorded=record)
-    assert m._pin is not None  # read from the URDF
-    np.testing.assert_allclose(m._chain.F_p[1], [0.25, 0.0, 0.0], atol=1e-15)
+    # read from the URDF: the moved joint, and the kinematics of the URDF as it is now
+    np.testing.assert_allclose(m.describe()["chain"]["joint_translations"][1], [0.25, 0.0, 0.0], atol=1e-15)
+    _same_kinematics(m, RobotModel.load(urdf, **kw), np.zeros((1, 4)))
     urdf.write_text(SYNTH_URDF)
     for change in ({"tcp": (0.0, 0.0, 0.05)}, {"tip_frame": "l4"}):
         m = RobotModel.load(urdf, **{**kw, **change}, recorded=record)
-        assert m._pin is not None
         _same_kinematics(m, RobotModel.load(urdf, **{**kw, **change}), np.zeros((1, 4)))
-    assert RobotModel.load(urdf, **kw, recorded={**record, "chain": {**record["chain"], "version": 0}})._pin
+    # nor is a record of another chain version: its numbers equal the URDF's here, so what shows it is that
+    # Pinocchio is loaded for it (test_a_model_from_its_record_loads_pinocchio_only_when_asked)
+
+
+_LOADS_PINOCCHIO = """
+import json, sys
+from pathlib import Path
+from dmpctl.robot.model import RobotModel
+urdf, record, then_fk = Path(sys.argv[1]), json.loads(Path(sys.argv[2]).read_text()), sys.argv[3] == "fk"
+kw = {"base_frame": "l0", "tip_frame": "tip", "tcp": (0.01, -0.02, 0.05)}
+m = RobotModel.load(urdf, **kw, recorded=record)
+loaded = ["pinocchio" in sys.modules]
+if then_fk:
+    m.fk([0.0] * m.n)
+    loaded.append("pinocchio" in sys.modules)
+print(json.dumps(loaded))
+"""
+
+
+def test_a_model_from_its_record_loads_pinocchio_only_when_asked(tmp_path):
+    """What the record is for: a command that reads a fitted model (generate) builds the robot without
+    importing Pinocchio, until something needs it (fk); a record of another chain version is not trusted, so
+    Pinocchio reads the URDF. Each in a fresh interpreter, where nothing has imported Pinocchio before."""
+    import subprocess
+    import sys
+
+    urdf = tmp_path / "synth.urdf"
+    urdf.write_text(SYNTH_URDF)
+    kw = {"base_frame": "l0", "tip_frame": "tip", "tcp": (0.01, -0.02, 0.05)}
+    record = _recorded(RobotModel.load(urdf, **kw))
+    old = {**record, "chain": {**record["chain"], "version": 0}}
+
+    def loads(rec: dict, then: str) -> list[bool]:
+        path = tmp_path / "record.json"
+        path.write_text(json.dumps(rec))
+        args = [sys.executable, "-c", _LOADS_PINOCCHIO, str(urdf), str(path), then]
+        done = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        return json.loads(done.stdout)
+
+    assert loads(record, "fk") == [False, True]
+    assert loads(old, "") == [True]
 
 
 def test_a_tampered_record_is_refused_when_pinocchio_sees_the_urdf():

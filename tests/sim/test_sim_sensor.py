@@ -41,7 +41,8 @@ def test_sensor_frame_is_tool0_turned_by_ft_yaw() -> None:
     assert np.allclose(wb[:3], expect @ w[:3]) and np.allclose(wb[3:], expect @ w[3:])
 
 
-def _hold(drv: SimDriver, path: tuple[np.ndarray, np.ndarray], q_end: np.ndarray | None = None) -> None:
+def _hold(drv: SimDriver, path: tuple[np.ndarray, np.ndarray], q_end: np.ndarray | None = None) -> np.ndarray:
+    """Follow ``path``, then hold its end (or ``q_end``) until settled; the held command."""
     qs, qds = path
     drv.reset(qs[0])
     for q, qd in zip(qs, qds, strict=True):
@@ -49,6 +50,7 @@ def _hold(drv: SimDriver, path: tuple[np.ndarray, np.ndarray], q_end: np.ndarray
     target = qs[-1] if q_end is None else q_end
     for _ in range(60):  # let it settle: quasi-static, so m·a of the tool is negligible
         drv.servo(target, np.zeros(6))
+    return target
 
 
 def _contact_wrench_sensor(drv: SimDriver) -> np.ndarray:
@@ -91,7 +93,7 @@ def test_sensor_equals_summed_contact_forces() -> None:
         (inside, q_push),
     ]
     for path, q_end in cases:
-        _hold(drv, path, q_end)
+        held = _hold(drv, path, q_end)
         assert sc.tool_in_contact()
         contact = _contact_wrench_sensor(drv)
         tared = drv.sensor.true_sensor()
@@ -100,7 +102,7 @@ def test_sensor_equals_summed_contact_forces() -> None:
         assert np.abs(tared[3:] - contact[3:]).max() < 2e-4
         # one more period, logging the truth of each of its physics steps
         truth = _recording_truth(drv)
-        drv.servo(drv._q_cmd, np.zeros(6))
+        drv.servo(held, np.zeros(6))  # the same command held one period more
         assert len(truth) == 10
         mean = np.mean(truth, axis=0)
         message = drv.wrench_sensor()
