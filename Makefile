@@ -7,7 +7,7 @@ DEMO := build/demo
 # offscreen rendering of the MuJoCo scene (EGL through Mesa's software renderer)
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 
-.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test lint format bench fixtures clean
+.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test test-fast docs lint format bench fixtures clean
 
 install: $(STAMP)
 
@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	# ur: ur_rtde 1.6.5, so the tests run the real client against the controller emulator (optional for users);
-	# ray: so the tests run dmpctl sweep --backend ray (optional for users)
-	$(BIN)/python -m pip install -q -e '.[test,bench,ur,ray]'
+	# ray: so the tests run dmpctl sweep --backend ray (optional for users); docs: so make test builds the site
+	$(BIN)/python -m pip install -q -e '.[test,bench,ur,ray,docs]'
 	touch $(STAMP)
 
 # apt only when a package is missing (and only where apt exists: elsewhere rendering reports it is unavailable)
@@ -44,8 +44,16 @@ format: install
 	$(BIN)/ruff format dmpctl tests bench fixtures
 	$(BIN)/ruff check --fix dmpctl tests bench fixtures
 
-test: install lint browser
+# the documentation site (docs/, mkdocs.yml) into build/site; --strict: a broken link or a missing page fails
+docs: install
+	$(BIN)/mkdocs build --strict --quiet
+
+test: install lint browser docs
 	$(BIN)/python -m pytest
+
+# everything but the tests that run the UR controller emulator in real time (marker `realtime`)
+test-fast: install lint docs
+	$(BIN)/python -m pytest -m "not realtime"
 
 bench: install
 	$(BIN)/python bench/run.py
@@ -59,7 +67,7 @@ fixtures: install
 # The same table on every x86-64 Linux machine (with the same package versions): one thread per process, and
 # the CPU-dependent code paths that change the last bits of floating-point results pinned to ones every
 # x86-64-v2 CPU has — numpy's SIMD dispatch, OpenBLAS's kernel, glibc's AVX2/FMA variants of libm. Measured
-# spread without this: README, "Is make demo the same everywhere?".
+# spread without this: docs/design/results.md, "Is make demo the same everywhere?".
 demo: export OMP_NUM_THREADS = 1
 demo: export OPENBLAS_NUM_THREADS = 1
 demo: export MKL_NUM_THREADS = 1
@@ -75,12 +83,12 @@ demo: install
 	$(BIN)/dmpctl execute $(DEMO)/holes --driver sim --strategy positional,hybrid,search --out $(DEMO)/runs
 	$(BIN)/dmpctl evaluate $(DEMO)/runs --out $(DEMO)/report
 
-# A study (README "Studies"): 3 simulated robots x 2 teachers x the thesis grid x three strategies, 720 episodes.
+# A study (docs/howto/studies.md): 3 simulated robots x 2 teachers x the thesis grid x three strategies, 720 episodes.
 study: install
 	rm -rf build/study
 	$(BIN)/dmpctl sweep --robots 0-2 --teachers 1-2 --strategy positional,hybrid,search --out build/study --workers 2
 
-# The square peg on ten simulated robots (README "The square peg"): 1200 episodes, ~25 min on 2 cores.
+# The square peg on ten simulated robots (docs/howto/square-peg.md): 1200 episodes, ~25 min on 2 cores.
 study-square: install
 	rm -rf build/study-square
 	$(BIN)/dmpctl sweep --robots 0-9 --teachers 1 --peg square --yaw-spread 15 --strategy positional,hybrid,align --out build/study-square --workers 2
