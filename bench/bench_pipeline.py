@@ -27,7 +27,7 @@ import numpy as np
 
 from dmpctl.dmp import DMPModel, batch_rollout, iter_batch_rollout
 from dmpctl.io.generated import hole_csv
-from dmpctl.io.model import load_model
+from dmpctl.models.file import load_model
 from dmpctl.robot.ik import ik_batch
 from dmpctl.robot.model import RobotModel
 from dmpctl.stages.convert import convert
@@ -369,7 +369,7 @@ def whole_process_rows(tmp: Path, doc, robot) -> list[dict]:
     )
     row("dmpctl generate (with figure), 40 holes", [DMPCTL, "generate", model, "--out", d / "g40f"])
     # the same 40 goals for the movement_primitives script: dmpctl's IK (it has none), its demonstration
-    from dmpctl.io.model import load_model
+    from dmpctl.models.file import load_model
     from dmpctl.stages.holes import hole_grid
 
     m = load_model(model)

@@ -122,7 +122,7 @@ def test_debug_shows_the_traceback(tmp_path):
 
 @pytest.mark.parametrize("quaternion", [(0.0, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0)])
 def test_a_task_csv_with_no_unit_quaternion_is_refused(tmp_path, quaternion):
-    # given without Euler angles, the quaternion is what the angles are computed from (stages/demos.py)
+    # given without Euler angles, the quaternion is what the angles are computed from (demos/load.py)
     t = np.arange(0.0, 2.0001, 0.01)
     demo = pd.DataFrame(
         {"t": t, "x": 0.4 + 0.05 * t, "y": -0.1, "z": 0.3, "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0}

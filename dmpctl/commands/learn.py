@@ -152,7 +152,7 @@ def fit(inputs, out_path, space, basis, scaling, align, method, orientation, no_
       2. roll out one equivalent trajectory, inverse kinematics, fit it again in joint space.
     The base-frame force profiles are learned the same way. Figures are written beside the model.
     """
-    from dmpctl.models import model_class
+    from dmpctl.models.base import model_class
     from dmpctl.stages.fit import FitOptions
     from dmpctl.stages.fit import fit as run
 

@@ -44,6 +44,7 @@ has ``wrench`` None.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,8 @@ IDLE_TOL_M = 1e-4
 #: Rest kept before the motion starts and after it ends [s].
 IDLE_TOL_N = 1.5  # N, see "Idle trimming" above
 TRIM_MARGIN_S = 0.2
+#: Longest median sample interval of a robot's demonstration [s] (a UR driver 125 Hz, motion capture 100+ Hz).
+MAX_ROBOT_SAMPLE_S = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +82,58 @@ class Resampled:
     #: duration_s, rate_hz, joint_rate_hz, wrench_rate_hz, (pose_rate_hz), gaps, trimmed_start_s, trimmed_end_s,
     #: time_sources, start_s (grid t=0 in recording time), t0_ns, topics, ... (JSON-serialisable)
     summary: dict[str, Any]
+
+
+def _unit_hint(step: float) -> str:
+    """What a sample interval of ``step`` "seconds" says about the time column's real unit (a recorder samples
+    at 0.1 Hz to 100 kHz: in ms that is at most 1e4, in ns at least 1e4)."""
+    if step > 1e4:
+        return " (nanoseconds? divide by 1e9)"
+    return " (milliseconds? divide by 1e3)" if step > MAX_ROBOT_SAMPLE_S else ""
+
+
+def check_seconds(
+    path: Path,
+    t: np.ndarray,
+    robot: bool = True,
+    *,
+    stream: str | None = None,
+    max_step_s: float | None = None,
+) -> None:
+    """Refuse times that cannot be seconds of one demonstration: the one check of every reader of samples.
+
+    A robot's demonstration, recorded at tens of Hz or more, has a median sample interval of at most
+    ``max_step_s`` (default :data:`MAX_ROBOT_SAMPLE_S`); a bag's ``stream`` is held to its ``--max-gap`` and
+    its length is judged after idle trimming (:func:`resample`). A table's ``t`` (``robot`` False: any series,
+    a slow one may well be in seconds) spans at most ``MAX_DEMO_SECONDS``. Either way the error says which
+    unit the numbers look like.
+    """
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    limit = MAX_ROBOT_SAMPLE_S if max_step_s is None else max_step_s
+    if stream is not None:
+        if step > limit:
+            raise DataError(
+                path,
+                f"{stream}: median sample interval {step:g} s ({1 / step:.3g} Hz) is longer than max_gap "
+                f"{limit:g} s: times not in seconds?{_unit_hint(step)} (else raise --max-gap)",
+            )
+        return
+    if robot and step > limit:
+        raise DataError(
+            path,
+            f"one sample every {step:.3g} s: a robot's demonstration is recorded at tens of Hz or more, t must "
+            f"be in seconds{_unit_hint(step)}",
+            column="t",
+        )
+    span = float(t[-1] - t[0])
+    if span > MAX_DEMO_SECONDS:
+        mean_step = span / (len(t) - 1)
+        raise DataError(
+            path,
+            f"t spans {span:.4g} s over {len(t)} samples (one every {mean_step:.3g} s), longer than the "
+            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{_unit_hint(mean_step)}",
+            column="t",
+        )
 
 
 def _rate(t: np.ndarray) -> float:
@@ -190,8 +245,20 @@ def _box_average(t: np.ndarray, x: np.ndarray, k: int) -> tuple[np.ndarray, np.n
     return tt, xx
 
 
-def _linear(t: np.ndarray, x: np.ndarray, tg: np.ndarray) -> np.ndarray:
-    return np.stack([np.interp(tg, t, x[:, i]) for i in range(x.shape[1])], axis=1)
+def to_grid(t: np.ndarray, x: np.ndarray, grid: np.ndarray, kind: str) -> np.ndarray:
+    """Samples ``x`` (n, k) taken at ``t`` interpolated at ``grid``: the one interpolation of every resampler.
+
+    ``kind`` ``"motion"`` (joints, positions, quaternion components, any trajectory a DMP learns): the
+    not-a-knot cubic spline, C² with O(h⁴) error, so the fit's accelerations are continuous and close to the
+    truth; ``"force"`` (wrench, joint velocities, measured signals, SPD matrices): linear, which stays within
+    the samples (no overshoot at a contact edge, and a convex combination of SPD matrices is SPD). PCHIP
+    was measured against both and dropped (BENCHMARKS.md, ``bench/bench_resample.py``).
+    """
+    if kind == "motion":
+        return CubicSpline(t, x, axis=0, bc_type="not-a-knot")(grid)
+    if kind != "force":
+        raise ValueError(f"interpolation kind must be 'motion' or 'force', not {kind!r}")
+    return np.stack([np.interp(grid, t, x[:, i]) for i in range(x.shape[1])], axis=1)
 
 
 def resample(
@@ -231,13 +298,7 @@ def resample(
     for role, t in streams.items():
         # a stream slower than max_gap everywhere is no recording to bridge: time in other units (RTDE
         # timestamps in ms or ns read as s), which --allow-gaps would stretch to years of 100 Hz samples
-        step = float(np.median(np.diff(t)))
-        if step > max_gap_s:
-            raise DataError(
-                rec.source,
-                f"{rec.topics.get(role, role)}: median sample interval {step:g} s ({1 / step:.3g} Hz) is "
-                f"longer than max_gap {max_gap_s:g} s: times not in seconds? (else raise --max-gap)",
-            )
+        check_seconds(rec.source, t, stream=rec.topics.get(role, role), max_step_s=max_gap_s)
     lo = max(float(t[0]) for t in streams.values())
     hi = min(float(t[-1]) for t in streams.values())
     if hi - lo < 1.0 / rate_hz:
@@ -297,21 +358,21 @@ def resample(
 
     q = qd = None
     if "joints" in streams:
-        q = CubicSpline(rec.joint_t, rec.q, axis=0, bc_type="not-a-knot")(tg)
-        qd = None if rec.qd is None else _linear(rec.joint_t, rec.qd, tg)  # type: ignore[arg-type]
+        q = to_grid(rec.joint_t, rec.q, tg, "motion")  # type: ignore[arg-type]
+        qd = None if rec.qd is None else to_grid(rec.joint_t, rec.qd, tg, "force")  # type: ignore[arg-type]
     wrench = wrench_rate = window = None
     if "wrench" in streams:
         wrench_rate = _rate(rec.wrench_t)  # type: ignore[arg-type]
         window = int(round(wrench_rate / rate_hz)) if wrench_rate > 1.5 * rate_hz else 1
         wt, wx = (rec.wrench_t, rec.wrench) if window == 1 else _box_average(rec.wrench_t, rec.wrench, window)
-        wrench = _linear(wt, wx, tg)  # type: ignore[arg-type]
+        wrench = to_grid(wt, wx, tg, "force")  # type: ignore[arg-type]
 
     pose = None
     if "pose" in streams:
         p = np.asarray(rec.pose, float)
         quat = continuous_quaternions(p[:, 3:])
-        pos = CubicSpline(rec.pose_t, p[:, :3], axis=0)(tg)
-        qi = CubicSpline(rec.pose_t, quat, axis=0)(tg)
+        pos = to_grid(rec.pose_t, p[:, :3], tg, "motion")  # type: ignore[arg-type]
+        qi = to_grid(rec.pose_t, quat, tg, "motion")  # type: ignore[arg-type]
         pose = np.hstack([pos, qi / np.linalg.norm(qi, axis=1, keepdims=True)])
 
     summary: dict[str, Any] = {

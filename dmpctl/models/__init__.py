@@ -7,27 +7,15 @@
 ``spd``    a profile of SPD matrices (:mod:`.spd`)
 =========  ============================================================================================
 
-Each module defines ``MODEL``, a :class:`~dmpctl.models.base.Model` subclass. Adding a space is one module
+Each module defines ``MODEL``, a :class:`~dmpctl.models.base.Model` subclass (found by
+:func:`~dmpctl.models.base.model_class`). Adding a space is one module
 here, its name in :data:`SPACES` and its ``dmps`` entry in ``schemas/model.schema.json``.
 """
 
 from __future__ import annotations
-
-import importlib
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # the command line reads SPACES and DEFAULT_SCALING without importing numpy
-    from dmpctl.models.base import Model
 
 #: The model spaces, in the order ``fit --space`` lists them (the first is the default).
 SPACES = ("joint", "task", "raw", "spd")
 #: The default forcing-term scaling of ``fit`` (README, "The default that inserts"): ``none`` keeps the
 #: demonstrated final descent whatever the new goal; the thesis's ``g-y0`` is ``fit --scaling g-y0``.
 DEFAULT_SCALING = "none"
-
-
-def model_class(space: str) -> type[Model]:
-    """The model class of ``space`` (its module is imported only when it is used)."""
-    if space not in SPACES:
-        raise ValueError(f"unknown model space {space!r} (known: {', '.join(SPACES)})")
-    return importlib.import_module(f"dmpctl.models.{space}").MODEL

@@ -1,13 +1,14 @@
 """What every learned model shares: the fit and generate options, the settings and provenance it records,
 and the interface each model space implements (:class:`Model`).
 
-A model is read from ``model.json`` once (:func:`dmpctl.io.model.load_model`) into the typed object of its
+A model is read from ``model.json`` once (:func:`dmpctl.models.file.load_model`) into the typed object of its
 space and passed on as that object; nothing downstream indexes the JSON.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -20,6 +21,10 @@ from dmpctl import __version__
 from dmpctl.errors import DataError
 from dmpctl.io.files import sha256_file
 from dmpctl.models import DEFAULT_SCALING, SPACES
+from dmpctl.scenario import RATE_HZ
+
+#: Every generated trajectory is sampled at the robot's 100 Hz waypoint rate, whatever the demos' rate was.
+DT = 1.0 / RATE_HZ
 
 
 @dataclass(frozen=True)
@@ -190,11 +195,12 @@ class GridPlan:
 
 @dataclass
 class Fitted:
-    """A model just fitted, with one summary row per DMP and the figures it can draw."""
+    """A model just fitted, with one summary row per DMP and what its figures show."""
 
     model: Model
     rows: list[dict[str, Any]]
-    figures: Callable[[Path], list[Path]] | None = None
+    #: a :class:`dmpctl.models.taskfit.FitPlot` for the kinematic spaces (the fit stage draws it), else None
+    figures: Any = None
     notes: list[str] = field(default_factory=list)
 
 
@@ -260,3 +266,10 @@ def vector(values: Any, n: int, what: str, path: Path) -> np.ndarray:
 def dmp_row(name: str, dofs: list[str], tau: float, rmse: str) -> dict[str, Any]:
     """One line of fit's summary table."""
     return {"name": name, "dofs": list(dofs), "tau": float(tau), "rmse": rmse}
+
+
+def model_class(space: str) -> type[Model]:
+    """The model class of ``space`` (its module is imported only when it is used)."""
+    if space not in SPACES:
+        raise ValueError(f"unknown model space {space!r} (known: {', '.join(SPACES)})")
+    return importlib.import_module(f"dmpctl.models.{space}").MODEL

@@ -2,7 +2,7 @@
 
 Fit, two phases:
 
-1. **Task space** (:func:`dmpctl.models.task.fit_task_phase`): position and orientation of every
+1. **Task space** (:func:`dmpctl.models.taskfit.fit_task_phase`): position and orientation of every
    demonstration learned together (and the force profile, when there is one).
 2. **Joint space.** That model's own rollout from the average start to the average goal is the *equivalent
    trajectory*; inverse kinematics on the demonstrations' branch turns it into joints, which are learned once
@@ -22,18 +22,9 @@ from typing import Any
 import numpy as np
 
 from dmpctl.errors import DataError
-from dmpctl.models.base import Fitted, GenerateOptions, GridPlan, dmp_row
-from dmpctl.models.task import (
-    CHUNK,
-    DT,
-    TaskModel,
-    _figures,
-    _notes,
-    branch_reference,
-    fit_forces,
-    fit_task_phase,
-    load_kinematic_demos,
-)
+from dmpctl.models.base import DT, Fitted, GenerateOptions, GridPlan, dmp_row
+from dmpctl.models.task import CHUNK, TaskModel
+from dmpctl.models.taskfit import FitPlot, fit_forces, fit_notes, fit_task_phase
 
 
 @dataclass
@@ -46,6 +37,7 @@ class JointModel(TaskModel):
 
     @classmethod
     def fit(cls, inputs, options, robot, step) -> Fitted:
+        from dmpctl.demos.load import branch_reference, load_kinematic_demos
         from dmpctl.dmp import fit, rollout
         from dmpctl.robot.ik import ik, ik_path
 
@@ -67,7 +59,8 @@ class JointModel(TaskModel):
         model = cls(**cls._common(tf, forces, demos, robot, options, q_eq), joint=joint)
         rmse = np.degrees(np.sqrt(np.mean((jr.y - q_eq) ** 2)))
         rows = [dmp_row("joint", joint.dof_names, joint.tau, f"{rmse:.4f} deg"), *model._rows(tf, forces)]
-        return Fitted(model, rows, _figures(demos, tf, q_eq, forces, robot), _notes(forces))
+        plot = FitPlot(demos, tf, q_eq, None if forces is None else forces[0], names)
+        return Fitted(model, rows, plot, fit_notes(forces))
 
     def dmps(self) -> dict[str, Any]:
         return {**super().dmps(), "joint": self.joint.to_dict()}

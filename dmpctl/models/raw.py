@@ -15,6 +15,7 @@ import numpy as np
 
 from dmpctl.errors import DataError
 from dmpctl.models.base import (
+    DT,
     FitSettings,
     Fitted,
     GenerateOptions,
@@ -24,7 +25,7 @@ from dmpctl.models.base import (
     dmp_row,
     vector,
 )
-from dmpctl.models.task import DT, reproduction_rmse
+from dmpctl.models.taskfit import reproduction_rmse
 
 
 def rollout_with_obstacles(model, y0, g, options: GenerateOptions, path: Path):
@@ -62,8 +63,8 @@ class RawModel(Model):
 
     @classmethod
     def fit(cls, inputs, options, robot, step) -> Fitted:
+        from dmpctl.demos.load import load_raw_series
         from dmpctl.dmp.multi import fit_multi
-        from dmpctl.stages.demos import load_raw_series
 
         names, series = load_raw_series(inputs)
         step()
@@ -97,7 +98,7 @@ class RawModel(Model):
         """Raw DMPs one after the other with continuous position and velocity; every DMP but the last runs to
         its own goal, ``--goal`` is the goal of the last one."""
         from dmpctl.dmp.sequence import sequence_rollout
-        from dmpctl.io.model import load_model
+        from dmpctl.models.file import load_model
 
         models = [self.dmp]
         for p in options.then:

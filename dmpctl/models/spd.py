@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 
 from dmpctl.errors import DataError
-from dmpctl.models.base import FitSettings, Fitted, GenerateOptions, Model, Provenance, Trajectory, vector
-from dmpctl.models.task import DT
+from dmpctl.models.base import DT, FitSettings, Fitted, GenerateOptions, Model, Provenance, Trajectory, vector
 
 
 def spd_columns(names: list[str], path: Path) -> tuple[str, int]:
@@ -50,10 +49,10 @@ class SPDModel(Model):
 
     @classmethod
     def fit(cls, inputs, options, robot, step) -> Fitted:
+        from dmpctl.demos.load import load_raw_series
         from dmpctl.dmp import spd as spddmp
-        from dmpctl.stages.demos import load_raw_series
 
-        names, series = load_raw_series(inputs)
+        names, series = load_raw_series(inputs, kind="force")  # linear in time: SPD between SPD samples
         prefix, n = spd_columns(names, inputs[0])
         step()
         mats = []

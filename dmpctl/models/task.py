@@ -1,27 +1,23 @@
 """``--space task``: the tool point's position and orientation learned in the robot base frame.
 
-Fit (the thesis's first phase, also the first phase of the joint chain, :mod:`dmpctl.models.joint`): start,
-goal and duration are averaged, each demonstration's target forcing term is time-aligned (stretched, or
-DTW-warped) to a common length and the aligned terms are averaged before one regression
-(:func:`dmpctl.dmp.multi.fit_multi`). Orientation as a quaternion DMP (default) or as unwrapped XYZ Euler
-angles (the thesis). The base-frame force profile is learned the same way when the demonstrations have one.
-
-Generate: the position DMP is rolled out towards each hole, the orientation DMP towards the tool-down pose,
-and IK is solved along the path (the second generalisation strategy); ``--start/--goal/--obstacle`` make one
-pose-to-pose movement instead (``trajectory.csv``).
+Fit: the task-space phase (:mod:`dmpctl.models.taskfit`). Generate: the position DMP is rolled out towards
+each hole, the orientation DMP towards the tool-down pose, and IK is solved along the path (the second
+generalisation strategy); ``--start/--goal/--obstacle`` make one pose-to-pose movement instead
+(``trajectory.csv``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dmpctl.demos import POSITION, QUAT
 from dmpctl.errors import DataError, UnreachableError
 from dmpctl.models.base import (
+    DT,
     FitOptions,
     FitSettings,
     Fitted,
@@ -33,240 +29,23 @@ from dmpctl.models.base import (
     dmp_row,
     vector,
 )
-from dmpctl.scenario import RATE_HZ, TOOL_DOWN
+from dmpctl.models.raw import rollout_with_obstacles
+from dmpctl.models.taskfit import (
+    FitPlot,
+    TaskFit,
+    ends_on_demo_branch,
+    fit_forces,
+    fit_notes,
+    fit_task_phase,
+    pad_to,
+)
+from dmpctl.models.taught import DemoInfo, RobotRef, Taught
+from dmpctl.scenario import TOOL_DOWN
 
-#: Every generated trajectory is sampled at the robot's 100 Hz waypoint rate, whatever the demos' rate was.
-DT = 1.0 / RATE_HZ
-#: Sample time of the equivalent trajectory (the robot's 100 Hz waypoint rate).
-EQUIVALENT_DT = 0.01
-POSITION = ("x", "y", "z")
-EULER = ("rx", "ry", "rz")
-QUAT = ("qw", "qx", "qy", "qz")
-FORCES = ("fx", "fy", "fz")
 #: Holes whose joint trajectories are held in memory at once (1000 holes x 1054 samples x 12 = 100 MB).
 CHUNK = 100
 
 
-# ----------------------------------------------------------------------------------- what is recorded
-@dataclass(frozen=True)
-class Taught:
-    """The taught movement's poses (tool point in the base frame) and its joints at the start and the goal:
-    joint models, the equivalent trajectory's ends; task models, IK of the start and goal poses on the
-    demonstrations' branch (None for pose-only demonstrations)."""
-
-    start_position: np.ndarray
-    start_rotation: np.ndarray
-    goal_position: np.ndarray
-    goal_rotation: np.ndarray
-    demo_goal_z: np.ndarray
-    q_start: np.ndarray | None = None
-    q_goal: np.ndarray | None = None
-
-    @property
-    def hole(self) -> np.ndarray:
-        """The taught hole: the goal position at the mean demonstrated goal height."""
-        p = self.goal_position.copy()
-        if self.demo_goal_z.size:
-            p[2] = float(np.mean(self.demo_goal_z))
-        return p
-
-    def to_dict(self) -> dict[str, Any]:
-        d = {
-            "start_position": self.start_position.tolist(),
-            "start_rotation": self.start_rotation.tolist(),
-            "goal_position": self.goal_position.tolist(),
-            "goal_rotation": self.goal_rotation.tolist(),
-            "demo_goal_z": self.demo_goal_z.tolist(),
-        }
-        if self.q_start is not None and self.q_goal is not None:
-            d.update(q_start=self.q_start.tolist(), q_goal=self.q_goal.tolist())
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Taught:
-        def arr(key: str, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
-            if key not in d:
-                return None
-            a = np.asarray(d[key], dtype=float)
-            if shape is not None and a.shape != shape:
-                raise ValueError(f"taught/{key} has shape {a.shape}, expected {shape}")
-            return a
-
-        return cls(
-            arr("start_position", (3,)), arr("start_rotation", (3, 3)), arr("goal_position", (3,)),
-            arr("goal_rotation", (3, 3)), np.asarray(d.get("demo_goal_z", []), dtype=float),
-            arr("q_start"), arr("q_goal"),
-        )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class RobotRef:
-    """The robot a model was fitted with (``robot`` in the JSON, :meth:`RobotModel.describe`)."""
-
-    urdf: str
-    urdf_sha256: str | None
-    base_frame: str
-    tip_frame: str
-    tcp: tuple[float, float, float]
-    description: dict[str, Any]
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RobotRef:
-        return cls(str(d["urdf"]), d.get("urdf_sha256"), str(d["base_frame"]), str(d["tip_frame"]),
-                   tuple(float(v) for v in d["tcp"]), dict(d))  # fmt: skip
-
-    def load(self, model_path: Path):
-        """The robot model; the default UR5 is found again on a machine with another venv (same sha256). The
-        chain recorded at fit time is used when the URDF is unchanged (no Pinocchio: RobotModel.load)."""
-        from dmpctl.io.files import sha256_file
-        from dmpctl.robot.model import RobotModel
-
-        urdf = Path(self.urdf)
-        if not urdf.exists():
-            from dmpctl.robot.urdf import ur5_urdf_path  # importlib.metadata: only when it is needed
-
-            default = ur5_urdf_path()
-            if sha256_file(default) != self.urdf_sha256:
-                raise DataError(model_path, f"robot URDF {urdf} not found (and not the bundled UR5)")
-            urdf = default
-        try:
-            return RobotModel.load(
-                urdf=urdf, base_frame=self.base_frame, tip_frame=self.tip_frame, tcp=self.tcp,
-                recorded=self.description,
-            )  # fmt: skip
-        except ValueError as exc:
-            raise DataError(model_path, str(exc)) from None
-
-
-@dataclass(frozen=True)
-class DemoInfo:
-    path: str
-    duration_s: float
-    samples: int
-
-
-# ---------------------------------------------------------------------------------------- the fit
-@dataclass
-class TaskFit:
-    """The task-space phase: the position (+ Euler) DMP, the quaternion DMP and their equivalent trajectory."""
-
-    position: Any  # DMPModel: x, y, z (+ rx, ry, rz with Euler orientation)
-    orientation: Any  # QuaternionDMP | None
-    t: np.ndarray  # the equivalent trajectory, 100 Hz over tau
-    p: np.ndarray
-    rot: np.ndarray
-    rmse_mm: float
-
-
-def reproduction_rmse(model, demos: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    """Mean over demonstrations of the RMSE of the model rolled out at each one's own start, goal and duration."""
-    from dmpctl.dmp import rollout
-
-    errs = []
-    for t, y in demos:
-        tau = float(t[-1] - t[0])
-        yd0 = model.start_velocity(y[0], y[-1], tau)  # as generate starts it (models.raw.start_velocity)
-        r = rollout(model, y0=y[0], g=y[-1], tau=tau, dt=model.dt, n_steps=len(t) - 1, yd0=yd0)
-        errs.append(float(np.sqrt(np.mean((r.y - y) ** 2))))
-    return float(np.mean(errs))
-
-
-def pad_to(y: np.ndarray, n: int) -> np.ndarray:
-    """Hold the last (settled) sample so two rollouts of different tail length share one time base."""
-    if len(y) >= n:
-        return y[:n]
-    return np.concatenate([y, np.repeat(y[-1:], n - len(y), axis=0)])
-
-
-def _first_dofs(model, d: int):
-    """The first ``d`` DOFs of a model (the position part of a position + Euler model)."""
-    return dataclasses.replace(
-        model, y0=model.y0[:d], g=model.g[:d], weights=model.weights[:d], dof_names=model.dof_names[:d],
-        dof_scaling=model.dof_scaling[:d], amplitude=model.amplitude[:d], settle_tol=model.settle_tol[:d],
-        yd0=model.yd0[:d],
-    )  # fmt: skip
-
-
-def fit_task_phase(demos, options: FitOptions) -> TaskFit:
-    from dmpctl.dmp import quaternion as qdmp
-    from dmpctl.dmp import rollout
-    from dmpctl.dmp.lie import quat_to_matrix
-    from dmpctl.dmp.multi import fit_multi
-
-    fm = options.formulation()
-    euler = options.orientation == "euler"
-    cols = POSITION + EULER if euler else POSITION
-    series = [(d.t, d.values(cols)) for d in demos]
-    pos = fit_multi(series, fm, align=options.align, dof_names=list(cols))
-    # The equivalent trajectory lasts the average duration tau, sampled at 100 Hz: it is what the joint DMP
-    # learns, so it must not carry a settling tail (that would stretch the joint DMP's tau and slow its
-    # response to new goals; the task DMP is already within its fit error of the goal at tau).
-    n = int(round(pos.tau / EQUIVALENT_DT))
-    r = rollout(pos, dt=EQUIVALENT_DT, n_steps=n)
-    rmse_mm = 1000 * reproduction_rmse(_first_dofs(pos, 3), [(t, y[:, :3]) for t, y in series])
-    if euler:
-        from scipy.spatial.transform import Rotation
-
-        rot = Rotation.from_euler("xyz", r.y[:, 3:]).as_matrix()
-        return TaskFit(pos, None, r.t, r.y[:, :3], rot, rmse_mm)
-    orient = qdmp.fit_multi([(d.t, d.values(QUAT)) for d in demos], options.manifold_formulation())
-    o = qdmp.rollout(orient, tau=pos.tau, dt=EQUIVALENT_DT, settle=False)
-    rot = quat_to_matrix(pad_to(o.q, len(r.t)))
-    return TaskFit(pos, orient, r.t, r.y, rot, rmse_mm)
-
-
-def fit_forces(demos, options: FitOptions) -> tuple[Any, float] | None:
-    """The base-frame force profile, or None when the demonstrations were recorded without a force sensor."""
-    from dmpctl.dmp.multi import fit_multi
-
-    if not all(d.has(FORCES) for d in demos):
-        return None
-    series = [(d.t, d.values(FORCES)) for d in demos]
-    model = fit_multi(series, options.formulation(), align=options.align, dof_names=list(FORCES))
-    return model, reproduction_rmse(model, series)
-
-
-def load_kinematic_demos(inputs: list[Path], robot) -> list:
-    """Task-space demonstrations with the same columns (forces in all of them or in none)."""
-    from dmpctl.stages.demos import load_demo
-
-    demos = [load_demo(p, robot) for p in inputs]
-    need = list(POSITION + QUAT + EULER)
-    for d in demos:
-        missing = [c for c in need if not d.has((c,))]
-        if missing:
-            raise DataError(d.path, f"missing column(s) {', '.join(missing)}")
-    with_force = [d for d in demos if d.has(FORCES)]
-    if with_force and len(with_force) < len(demos):
-        without = next(d for d in demos if not d.has(FORCES))
-        raise DataError(
-            without.path, f"has no force columns (fx, fy, fz) but {with_force[0].path} has: record all "
-            "demonstrations with the force sensor or none",
-        )  # fmt: skip
-    _refuse_all_still(demos, list(robot.joint_names))
-    return demos
-
-
-def _refuse_all_still(demos: list, joints: list[str]) -> None:
-    """Demonstrations in which nothing moves (a recording started and stopped at rest) teach no motion."""
-    from dmpctl.io.resample import IDLE_TOL_M, IDLE_TOL_RAD, is_still
-
-    def still(d) -> bool:
-        q = d.values(joints) if d.has(joints) else None
-        return is_still(q, None if q is not None else d.values(POSITION + QUAT))
-
-    if demos and all(map(still, demos)):
-        names = ", ".join(str(d.path) for d in demos[:4]) + (
-            f" and {len(demos) - 4} more" if len(demos) > 4 else ""
-        )
-        raise DataError(
-            demos[0].path,
-            f"nothing moves in any demonstration ({names}): every joint (or the tool, without joints) stays "
-            f"within {IDLE_TOL_RAD:g} rad ({IDLE_TOL_M * 1e3:g} mm) of its rest; nothing to learn",
-        )
-
-
-# --------------------------------------------------------------------------------------- the model
 @dataclass
 class TaskModel(Model):
     """Position (+ Euler) DMP, quaternion DMP, force DMP (None without a force sensor), the taught poses."""
@@ -296,15 +75,16 @@ class TaskModel(Model):
     # ------------------------------------------------------------------ fit
     @classmethod
     def fit(cls, inputs, options, robot, step) -> Fitted:
+        from dmpctl.demos.load import load_kinematic_demos
+
         demos = load_kinematic_demos(inputs, robot)
         step()
         tf = fit_task_phase(demos, options)
         step()
         forces = fit_forces(demos, options)
-        model = cls(**cls._common(tf, forces, demos, robot, options, _ends_on_demo_branch(demos, tf, robot)))
-        return Fitted(
-            model, model._rows(tf, forces), _figures(demos, tf, None, forces, robot), _notes(forces)
-        )
+        model = cls(**cls._common(tf, forces, demos, robot, options, ends_on_demo_branch(demos, tf, robot)))
+        plot = FitPlot(demos, tf, None, None if forces is None else forces[0], list(robot.joint_names))
+        return Fitted(model, model._rows(tf, forces), plot, fit_notes(forces))
 
     @staticmethod
     def _common(tf: TaskFit, forces, demos, robot, options: FitOptions, q_eq=None) -> dict[str, Any]:
@@ -486,7 +266,6 @@ class TaskModel(Model):
     def trajectory(self, options: GenerateOptions, path: Path) -> Trajectory:
         """One movement between a given start and goal pose (x, y, z, qw, qx, qy, qz)."""
         from dmpctl.dmp import quaternion as qdmp
-        from dmpctl.models.raw import rollout_with_obstacles
 
         if self.orientation is None:
             raise DataError(
@@ -508,50 +287,6 @@ class TaskModel(Model):
         n = max(len(r.t), len(ro.t))
         values = np.hstack([pad_to(r.y, n), pad_to(ro.q, n)])
         return Trajectory(np.arange(n) * DT, values, [*POSITION, *QUAT], {"space": "task"})
-
-
-def branch_reference(demos, joint_names: list[str]) -> np.ndarray:
-    """The demonstrations' configuration at their goals: its IK branch is the one every pose is solved on."""
-    for d in demos:
-        if not d.has(joint_names):
-            raise DataError(
-                d.path, "has no joint columns: --space joint needs joint positions (use --space task)"
-            )
-    return np.mean([d.values(joint_names)[-1] for d in demos], axis=0)
-
-
-def _ends_on_demo_branch(demos, tf: TaskFit, robot) -> np.ndarray | None:
-    """Joints of the learned start and goal poses on the demonstrations' IK branch (None: poses only).
-
-    generate solves IK along every path from there; a branch of its own choosing would put the arm in another
-    configuration than the demonstrations', where the robot's calibration error no longer cancels (7 mm off
-    every hole in the simulation instead of ~1 mm).
-    """
-    from dmpctl.robot.ik import ik
-
-    names = list(robot.joint_names)
-    if not all(d.has(names) for d in demos):
-        return None
-    q_ref = branch_reference(demos, names)
-    return np.stack([ik(robot, tf.p[0], tf.rot[0], q_ref), ik(robot, tf.p[-1], tf.rot[-1], q_ref)])
-
-
-def _notes(forces) -> list[str]:
-    if forces is None:
-        return ["no force columns in the demonstrations (no force sensor): no force model learned; "
-                "execute --strategy hybrid needs one"]  # fmt: skip
-    return []
-
-
-def _figures(demos, tf: TaskFit, q_eq, forces, robot):
-    def draw(out_path: Path) -> list[Path]:
-        from dmpctl.report.fit_figures import fit_figures
-
-        return fit_figures(
-            out_path, demos, tf, q_eq, None if forces is None else forces[0], list(robot.joint_names)
-        )
-
-    return draw
 
 
 MODEL = TaskModel

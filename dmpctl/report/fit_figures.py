@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from dmpctl.demos.taskspace import rotation_features
 from dmpctl.dmp import rollout
 from dmpctl.report.figures import plot_demos_vs_model, plot_paths_3d
-from dmpctl.stages.taskspace import rotation_features
 
 
 def fit_figures(out_path: Path, demos, tf, q_eq, forces, joint_names) -> list[Path]:

@@ -48,8 +48,8 @@ def output_stem(path: Path) -> str:
 def read_demo_csv(path: Path) -> Recording:
     """A demonstration CSV (schemas/demonstration.schema.json) as a recording: one clock, sensor-frame wrench
     (all six wrench columns, or none for a set-up without a force sensor)."""
+    from dmpctl.demos.load import wrench_of
     from dmpctl.io.tables import read_table
-    from dmpctl.stages.demos import wrench_of
 
     df = read_table(path, "demonstration")
     t = df["t"].to_numpy()
@@ -87,7 +87,7 @@ def pose_columns_of(res) -> dict[str, np.ndarray]:
     """Task-space columns straight from a tool-pose stream (motion capture, teleoperation): no joints."""
     from scipy.spatial.transform import Rotation
 
-    from dmpctl.stages.taskspace import TOOL_FRAMES, pose_columns
+    from dmpctl.demos.taskspace import TOOL_FRAMES, pose_columns
 
     rot = Rotation.from_quat(res.pose[:, 3:], scalar_first=True).as_matrix()
     frame = res.wrench_frame if res.wrench_frame not in TOOL_FRAMES else "tool0"
@@ -96,7 +96,7 @@ def pose_columns_of(res) -> dict[str, np.ndarray]:
 
 def joint_columns_of(res, robot) -> dict[str, np.ndarray]:
     """Task-space columns of a joint recording by forward kinematics, with the joint columns kept."""
-    from dmpctl.stages.taskspace import pose_columns
+    from dmpctl.demos.taskspace import pose_columns
 
     p, rot = robot.fk_batch(res.q)
     cols = pose_columns(res.t, p, rot, res.wrench, res.wrench_frame)

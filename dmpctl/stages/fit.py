@@ -13,9 +13,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from dmpctl.io.model import write_model
-from dmpctl.models import model_class
-from dmpctl.models.base import FitOptions, Provenance
+from dmpctl.models.base import FitOptions, Provenance, model_class
+from dmpctl.models.file import write_model
 
 __all__ = ["FitOptions", "fit"]
 
@@ -35,7 +34,7 @@ def fit(inputs: list[Path], out_path: Path, options: FitOptions, robot=None, pro
     model = dataclasses.replace(fitted.model, provenance=Provenance.of(inputs, options.command), peg=peg)
     write_model(out_path, model)
     step()
-    figures = fitted.figures(Path(out_path)) if options.plots and fitted.figures is not None else []
+    figures = _figures(Path(out_path), fitted.figures) if options.plots and fitted.figures is not None else []
     return {
         "models": fitted.rows,
         "figures": [str(f) for f in figures],
@@ -47,6 +46,13 @@ def fit(inputs: list[Path], out_path: Path, options: FitOptions, robot=None, pro
         "demos": len(inputs),
         **({"peg": peg} if cls.needs_robot else {}),
     }
+
+
+def _figures(out_path: Path, plot) -> list[Path]:
+    """The fit's figures beside the model (matplotlib is imported only when they are drawn)."""
+    from dmpctl.report.fit_figures import fit_figures
+
+    return fit_figures(out_path, plot.demos, plot.tf, plot.q_eq, plot.forces, plot.joint_names)
 
 
 def _peg(inputs: list[Path], asked: str | None) -> str:

@@ -21,9 +21,9 @@ import numpy as np
 from dmpctl.errors import DataError, UnreachableError
 from dmpctl.io.atomic import staged_dir
 from dmpctl.io.generated import NPZ_FILE, NpzTrajectoryWriter, hole_csv
-from dmpctl.io.model import load_model
 from dmpctl.io.tables import csv_bytes
 from dmpctl.models.base import GenerateOptions, Model, Trajectory
+from dmpctl.models.file import load_model
 from dmpctl.scenario import GRID_PER_CIRCLE, GRID_RADII_MM
 from dmpctl.stages.holes import Holes, hole_grid, read_holes
 

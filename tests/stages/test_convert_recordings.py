@@ -119,7 +119,7 @@ def test_bad_recordings_exit_1_with_one_line_and_write_nothing(tmp_path):
 
 def test_wrench_frames_are_rotated_into_the_base_frame(tmp_path):
     """One recording, its wrench labelled in different frames: base-frame forces follow the frame's rotation."""
-    from dmpctl.stages.taskspace import forces_to_base
+    from dmpctl.demos.taskspace import forces_to_base
 
     rot = np.repeat(TOOL_DOWN[None], 3, 0)  # tool0 axes in base: x, -y, -z
     w = np.tile([1.0, 2.0, 3.0, 0.1, 0.2, 0.3], (3, 1))

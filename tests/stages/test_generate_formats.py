@@ -132,7 +132,7 @@ def test_limit_screen_agrees_with_check_trajectory():
 
 
 def test_fast_final_approach_equals_the_whole_path(pipeline):
-    from dmpctl.io.model import load_model
+    from dmpctl.models.file import load_model
     from dmpctl.stages.generate import axis_deviation, final_approach
     from dmpctl.stages.holes import hole_grid
 

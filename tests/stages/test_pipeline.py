@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pandas as pd
 
-from dmpctl.io.model import load_model
 from dmpctl.io.schema import read_json
 from dmpctl.io.tables import read_table
+from dmpctl.models.file import load_model
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import UR_JOINTS
 

@@ -13,18 +13,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dmpctl.demos import EULER, FORCES, POSITION, QUAT, WRENCH
+from dmpctl.demos.taskspace import task_table
 from dmpctl.dmp.lie import make_continuous
 from dmpctl.errors import DataError
+from dmpctl.io.resample import IDLE_TOL_M, IDLE_TOL_RAD, check_seconds, is_still, to_grid
 from dmpctl.io.tables import csv_header as header_of
 from dmpctl.io.tables import read_table
-from dmpctl.scenario import MAX_DEMO_SECONDS, RATE_HZ
-from dmpctl.stages.taskspace import task_table
-
-QUAT = ("qw", "qx", "qy", "qz")
-EULER = ("rx", "ry", "rz")
-WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
-#: Longest median sample interval of a robot's demonstration [s] (a UR driver 125 Hz, motion capture 100+ Hz).
-MAX_ROBOT_SAMPLE_S = 0.5
+from dmpctl.scenario import RATE_HZ
 
 
 @dataclass
@@ -50,56 +46,27 @@ def is_uniform(t: np.ndarray, rate_hz: float = RATE_HZ) -> bool:
     return abs(t[0]) < 1e-9 and np.allclose(np.diff(t), dt, rtol=0, atol=1e-6)
 
 
-def _unit_hint(step: float) -> str:
-    """What a sample interval of ``step`` "seconds" says about the time column's real unit (a recorder samples
-    at 0.1 Hz to 100 kHz: in ms that is at most 1e4, in ns at least 1e4)."""
-    if step > 1e4:
-        return " (nanoseconds? divide by 1e9)"
-    return " (milliseconds? divide by 1e3)" if step > MAX_ROBOT_SAMPLE_S else ""
+def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ, kind: str = "motion") -> pd.DataFrame:
+    """All columns onto t = 0, 1/rate, ... by :func:`dmpctl.io.resample.to_grid`: the motion (and quaternion)
+    columns by the cubic spline, the wrench columns linearly (``kind="force"``: every column so).
 
-
-def check_seconds(path: Path, t: np.ndarray, robot: bool = True) -> None:
-    """Refuse a time column that cannot be seconds of one demonstration: it spans more than an hour, or (a
-    robot's demonstration, recorded at tens of Hz or more) it has fewer than 1 / MAX_ROBOT_SAMPLE_S samples
-    a second."""
-    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    if robot and step > MAX_ROBOT_SAMPLE_S:
-        raise DataError(
-            path,
-            f"one sample every {step:.3g} s: a robot's demonstration is recorded at tens of Hz or more, t must "
-            f"be in seconds{_unit_hint(step)}",
-            column="t",
-        )
-    span = float(t[-1] - t[0])
-    if span > MAX_DEMO_SECONDS:
-        mean_step = span / (len(t) - 1)
-        raise DataError(
-            path,
-            f"t spans {span:.4g} s over {len(t)} samples (one every {mean_step:.3g} s), longer than the "
-            f"{MAX_DEMO_SECONDS:g} s a demonstration may last: t must be in seconds{_unit_hint(mean_step)}",
-            column="t",
-        )
-
-
-def resample_uniform(df: pd.DataFrame, rate_hz: float = RATE_HZ) -> pd.DataFrame:
-    """All columns onto t = 0, 1/rate, ... by shape-preserving cubic (PCHIP) interpolation.
-
-    PCHIP does not overshoot at the corners a resting hand makes (a cubic spline would ring), and it is
-    C1, so velocities stay continuous. Quaternion columns are made sign-continuous first and renormalised.
+    Quaternion columns are made sign-continuous first and renormalised after.
     """
-    from scipy.interpolate import PchipInterpolator
-
     t = df["t"].to_numpy() - df["t"].iloc[0]
     grid = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
     cols = [c for c in df.columns if c != "t"]
     values = df[cols].to_numpy(dtype=float, copy=True)  # pandas >= 3 hands out read-only views
-    if all(q in cols for q in QUAT):
-        idx = [cols.index(q) for q in QUAT]
-        values[:, idx] = make_continuous(values[:, idx])
-    out = PchipInterpolator(t, values, axis=0)(grid)
-    if all(q in cols for q in QUAT):
-        idx = [cols.index(q) for q in QUAT]
-        out[:, idx] /= np.linalg.norm(out[:, idx], axis=1, keepdims=True)
+    quat = [cols.index(q) for q in QUAT] if all(q in cols for q in QUAT) else []
+    if quat:
+        values[:, quat] = make_continuous(values[:, quat])
+    measured = [k for k, c in enumerate(cols) if c in WRENCH or kind == "force"]
+    moving = [k for k in range(len(cols)) if k not in measured]
+    out = np.empty((len(grid), len(cols)))
+    for part, how in ((moving, "motion"), (measured, "force")):
+        if part:
+            out[:, part] = to_grid(t, values[:, part], grid, how)
+    if quat:
+        out[:, quat] /= np.linalg.norm(out[:, quat], axis=1, keepdims=True)
     res = pd.DataFrame(out, columns=cols)
     res.insert(0, "t", grid)
     return res
@@ -132,11 +99,11 @@ def load_demo(path: Path, robot=None) -> Demo:
 
 def with_both_orientations(path: Path, df: pd.DataFrame) -> pd.DataFrame:
     """A task-space table that gives its orientation one way (quaternion or XYZ Euler angles, the schema's
-    ``anyOf``) gets the other, computed as convert computes it (:func:`dmpctl.stages.taskspace.rotation_features`);
+    ``anyOf``) gets the other, computed as convert computes it (:func:`dmpctl.demos.taskspace.rotation_features`);
     the given columns are kept as they are. Quaternions must be unit quaternions (to 1e-3, as the fit's)."""
     from scipy.spatial.transform import Rotation
 
-    from dmpctl.stages.taskspace import rotation_features
+    from dmpctl.demos.taskspace import rotation_features
 
     has_quat, has_euler = all(c in df for c in QUAT), all(c in df for c in EULER)
     if has_quat:
@@ -162,14 +129,20 @@ def with_both_orientations(path: Path, df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def load_raw_series(inputs: list[Path]) -> tuple[list[str], list[tuple[np.ndarray, np.ndarray]]]:
-    """Raw CSVs (schemas/raw.schema.json) with the same columns: their names and (t from 0, values) each."""
+def load_raw_series(
+    inputs: list[Path], kind: str = "motion"
+) -> tuple[list[str], list[tuple[np.ndarray, np.ndarray]]]:
+    """Raw CSVs (schemas/raw.schema.json) with the same columns: their names and (t from 0, values) each.
+
+    A series not on the 100 Hz grid is put there as a ``kind`` signal (:func:`dmpctl.io.resample.to_grid`):
+    ``"motion"`` for a trajectory, ``"force"`` (linear) for SPD matrices, which stay SPD.
+    """
     tables = []
     for p in inputs:
         df = read_table(p, "raw")
         check_seconds(p, df["t"].to_numpy(), robot=False)  # any series: a slow one may be in seconds
         if not is_uniform(df["t"].to_numpy() - df["t"].iloc[0]):
-            df = resample_uniform(df)
+            df = resample_uniform(df, kind=kind)
         tables.append((p, df))
     names = [c for c in tables[0][1].columns if c != "t"]
     for p, df in tables[1:]:
@@ -188,3 +161,50 @@ def wrench_of(df: pd.DataFrame, path: Path) -> np.ndarray | None:
         missing = ", ".join(c for c in WRENCH if c not in df)
         raise DataError(path, f"missing wrench column(s) {missing}: a demonstration has all six or none")
     return df[list(WRENCH)].to_numpy()
+
+
+def load_kinematic_demos(inputs: list[Path], robot) -> list:
+    """Task-space demonstrations with the same columns (forces in all of them or in none)."""
+    demos = [load_demo(p, robot) for p in inputs]
+    need = list(POSITION + QUAT + EULER)
+    for d in demos:
+        missing = [c for c in need if not d.has((c,))]
+        if missing:
+            raise DataError(d.path, f"missing column(s) {', '.join(missing)}")
+    with_force = [d for d in demos if d.has(FORCES)]
+    if with_force and len(with_force) < len(demos):
+        without = next(d for d in demos if not d.has(FORCES))
+        raise DataError(
+            without.path, f"has no force columns (fx, fy, fz) but {with_force[0].path} has: record all "
+            "demonstrations with the force sensor or none",
+        )  # fmt: skip
+    _refuse_all_still(demos, list(robot.joint_names))
+    return demos
+
+
+def _refuse_all_still(demos: list, joints: list[str]) -> None:
+    """Demonstrations in which nothing moves (a recording started and stopped at rest) teach no motion."""
+
+    def still(d) -> bool:
+        q = d.values(joints) if d.has(joints) else None
+        return is_still(q, None if q is not None else d.values(POSITION + QUAT))
+
+    if demos and all(map(still, demos)):
+        names = ", ".join(str(d.path) for d in demos[:4]) + (
+            f" and {len(demos) - 4} more" if len(demos) > 4 else ""
+        )
+        raise DataError(
+            demos[0].path,
+            f"nothing moves in any demonstration ({names}): every joint (or the tool, without joints) stays "
+            f"within {IDLE_TOL_RAD:g} rad ({IDLE_TOL_M * 1e3:g} mm) of its rest; nothing to learn",
+        )
+
+
+def branch_reference(demos, joint_names: list[str]) -> np.ndarray:
+    """The demonstrations' configuration at their goals: its IK branch is the one every pose is solved on."""
+    for d in demos:
+        if not d.has(joint_names):
+            raise DataError(
+                d.path, "has no joint columns: --space joint needs joint positions (use --space task)"
+            )
+    return np.mean([d.values(joint_names)[-1] for d in demos], axis=0)

@@ -51,7 +51,7 @@ def load_model(path: str | Path) -> Model:
     A truncated or malformed file, an unknown format or version, missing fields or arrays of the wrong shape
     are a DataError naming the file.
     """
-    from dmpctl.models import model_class
+    from dmpctl.models.base import model_class
 
     path = Path(path)
     try:
