@@ -1,21 +1,15 @@
-"""The ``dmpctl`` command line: one thin command per pipeline stage.
-
-Each command parses its options, calls the stage function in :mod:`dmpctl.stages` and prints a summary.
-Exit codes: 0 success, 1 bad data or a refused command (one line ``error: FILE[:ROW[:COLUMN]]: what``),
-2 usage errors (click's own). ``--debug`` shows the traceback instead of the one-line error.
+"""The ``dmpctl`` console script: the process's set-up before any import of numpy, then the click group of
+:mod:`dmpctl.commands.group` (one thin command per pipeline stage, each calling its stage in
+:mod:`dmpctl.stages`), and the way the process ends. ``cli``, ``COMMAND_MODULES`` and the helpers of the
+group are importable from here as before.
 """
 
 from __future__ import annotations
 
-import functools
 import gc
-import importlib
-import json
 import os
 import sys
-import threading
-from collections.abc import Callable
-from typing import Any, NoReturn
+from typing import NoReturn
 
 # One BLAS thread unless the user says otherwise (read when numpy loads, so before any command imports it).
 # The work here is many small matrix products (forward kinematics of thousands of configurations, DMP
@@ -29,115 +23,17 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 # still collected, in batches; the older generations keep their thresholds.
 gc.set_threshold(50_000, *gc.get_threshold()[1:])
 
-import click  # noqa: E402
-
-from dmpctl import __version__  # noqa: E402
-from dmpctl.errors import DmpctlError, Interrupted  # noqa: E402
-
-
-def _fail(message: str) -> None:
-    click.echo(f"error: {message}", err=True)
-    sys.exit(1)
-
-
-#: Set when Ctrl-C or SIGTERM stopped the command (see :func:`main`).
-_INTERRUPTED = threading.Event()
-
-#: The parameter names under which commands take their output (``--out``); it is locked while they run.
-OUT_PARAMS = ("out_dir", "out_path")
-
-
-def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn the errors a user can fix into one line and exit code 1 (traceback only with --debug).
-
-    A command's ``--out`` is locked while it runs (:mod:`dmpctl.io.lock`): a second command writing the same
-    output at the same time is refused instead of interleaving its files.
-    """
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        ctx = click.get_current_context()
-        debug = bool(ctx.find_root().params.get("debug"))
-        try:
-            out = next((kwargs[k] for k in OUT_PARAMS if kwargs.get(k) is not None), None)
-            if out is None:
-                return func(*args, **kwargs)
-            from dmpctl.io.lock import output_lock
-
-            with output_lock(out):
-                return func(*args, **kwargs)
-        except Exception as exc:
-            # dmp/ is imported only by the commands that use it (the --help floor), so its error type is too
-            from dmpctl.dmp.errors import DMPError
-
-            if isinstance(exc, Interrupted):
-                _INTERRUPTED.set()
-            if debug or not isinstance(exc, DmpctlError | DMPError | OSError):
-                raise
-            if isinstance(exc, OSError) and not isinstance(exc, DmpctlError):
-                name = f"{exc.filename}: " if exc.filename else ""
-                _fail(f"{name}{exc.strerror or exc}")
-            _fail(str(exc))
-        except KeyboardInterrupt:
-            _INTERRUPTED.set()
-            if debug:
-                raise
-            _fail("interrupted")
-
-    return wrapper
-
-
-def print_summary(summary: dict[str, Any], as_json: bool, render: Callable[[dict[str, Any]], None]) -> None:
-    """Machine-readable JSON on stdout with --json, else ``render`` for people (:mod:`dmpctl.output`)."""
-    if as_json:
-        click.echo(json.dumps(summary, indent=2, default=str))
-    else:
-        render(summary)
-
-
-json_option = click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
-
-
-#: The module of :mod:`dmpctl.commands` that defines each command. A command's module is imported when the
-#: command is run or listed, so ``dmpctl generate`` does not build the options of record, execute and sweep.
-COMMAND_MODULES = {
-    "convert": "learn", "fit": "learn", "generate": "learn",
-    "record": "run", "execute": "run", "evaluate": "run",
-    "sweep": "sweep",
-}  # fmt: skip
-
-
-class LazyGroup(click.Group):
-    """A group whose commands register themselves when their module is imported, on first use."""
-
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return sorted(COMMAND_MODULES)
-
-    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
-        if cmd_name in COMMAND_MODULES and cmd_name not in self.commands:
-            importlib.import_module(f"dmpctl.commands.{COMMAND_MODULES[cmd_name]}")
-        return super().get_command(ctx, cmd_name)
-
-
-@click.group(
-    cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110}
+from dmpctl.commands.group import (  # noqa: E402
+    COMMAND_MODULES,
+    INTERRUPTED,
+    OUT_PARAMS,
+    cli,
+    handle_errors,
+    json_option,
+    print_summary,
 )
-@click.version_option(__version__, prog_name="dmpctl")
-@click.option("--debug", is_flag=True, help="Show full tracebacks instead of one-line errors.")
-def cli(debug: bool) -> None:
-    """Teach a UR5 peg-in-hole by demonstration and generalise it with Dynamic Movement Primitives.
 
-    \b
-    The stages pass files to each other:
-      record   -> bags of demonstrations (MuJoCo simulation or a real UR over RTDE)
-      convert  -> 100 Hz task-space CSVs (forward kinematics, base-frame forces)
-      fit      -> model.json (DMPs of Ijspeert et al. 2013)
-      generate -> per-hole joint trajectories and the force profile
-      execute  -> execution logs (simulation, RTDE, or ROS export)
-      evaluate -> success table, results.csv, figures and report.html
-    and, for a study over many simulated robots and teachers:
-      sweep    -> all of the above per robot × teacher, success rates with intervals, report.html
-    """
+__all__ = ["COMMAND_MODULES", "OUT_PARAMS", "cli", "handle_errors", "json_option", "main", "print_summary"]
 
 
 def _end_now(exc: SystemExit) -> NoReturn:
@@ -156,7 +52,7 @@ def main() -> None:
             # a ur_rtde call abandoned after its timeout still runs in C++: finalizing the interpreter would
             # destroy the interfaces it uses (a crash, exit -11, instead of the one-line error already out)
             _end_now(exc)
-        if _INTERRUPTED.is_set():
+        if INTERRUPTED.is_set():
             # Ctrl-C or SIGTERM: the command's own clean-up has run (workers terminated, every output whole or
             # absent, the lock released) and its message is out. End here: the interpreter's exit would still
             # join every thread, and the manager thread of an interrupted ProcessPoolExecutor can wait forever

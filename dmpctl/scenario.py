@@ -45,7 +45,7 @@ HOLE_DIAMETER = 0.012
 HOLE_CHAMFER = 0.001  # 1 mm x 45 deg at the hole's rim
 HOLE_DEPTH = 0.030
 #: How deep the synthetic fixture demonstrations insert the peg tip below the hole's rim (the simulated
-#: teacher, dmpctl.sim.teacher, seats it on the bottom of the blind hole: HOLE_DEPTH).
+#: teacher, dmpctl.control.teacher, seats it on the bottom of the blind hole: HOLE_DEPTH).
 INSERT_DEPTH = 0.020
 #: The task's insertion depth when ``execute --insert-depth`` is not given: how far below the hole's rim the
 #: demonstrations, and so the generated trajectories, end. Here the bottom of the thesis set-up's blind hole,

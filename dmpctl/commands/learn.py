@@ -1,4 +1,4 @@
-"""The learning commands of ``dmpctl``: convert, fit, generate (registered on the group in :mod:`dmpctl.cli`)."""
+"""The learning commands of ``dmpctl``: convert, fit, generate (registered on the group in :mod:`dmpctl.commands.group`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from dmpctl.cli import cli, handle_errors, json_option, print_summary
+from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     PEG_CHOICES,
     command_line,

@@ -1,4 +1,4 @@
-"""``dmpctl sweep``: the study command (registered on the group in :mod:`dmpctl.cli`)."""
+"""``dmpctl sweep``: the study command (registered on the group in :mod:`dmpctl.commands.group`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 import click
 from click.core import ParameterSource
 
-from dmpctl.cli import cli, handle_errors, json_option, print_summary
+from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 

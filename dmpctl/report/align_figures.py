@@ -43,7 +43,7 @@ def phase_table(docs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 def _tcp_series(df, robot) -> dict[str, np.ndarray]:
     from dmpctl import scenario
-    from dmpctl.control.admittance import torque_about
+    from dmpctl.robot.sensor import shift_torque_point
 
     q_meas = df[[f"q_meas_{j}" for j in scenario.UR_JOINTS]].to_numpy()
     q_cmd = df[[f"q_cmd_{j}" for j in scenario.UR_JOINTS]].to_numpy()
@@ -51,7 +51,7 @@ def _tcp_series(df, robot) -> dict[str, np.ndarray]:
     _, Rc = robot.fk_batch(q_cmd)
     lever = np.asarray(robot.tcp) - np.array([0.0, 0.0, scenario.FT_OFFSET_Z])
     W = df[["fx", "fy", "fz", "tx", "ty", "tz"]].to_numpy()
-    tau = np.array([torque_about(w, Rk @ lever) for w, Rk in zip(W, R, strict=True)])
+    tau = shift_torque_point(W, R @ lever)[:, 3:]  # about the TCP: lever from the sensor origin, base axes
     yaw = np.unwrap(np.arctan2(Rc[:, 1, 0], Rc[:, 0, 0]))
     return {
         "tz": np.einsum("ti,ti->t", tau, R[:, :, 2]),

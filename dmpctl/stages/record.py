@@ -1,6 +1,6 @@
 """Stage *record* (simulation): kinesthetic demonstrations on the simulated UR5, written as ROS 2 bags.
 
-The scripted teacher (:mod:`dmpctl.sim.teacher`) guides the simulated arm into the taught hole once per
+The scripted teacher (:mod:`dmpctl.control.teacher`) guides the simulated arm into the taught hole once per
 demonstration; the bags are what the real set-up's recorder (``ros2 bag record -s mcap``) would have written:
 
 * one bag directory per demonstration, ``OUT/demo_NNN/`` (``metadata.yaml`` + ``demo_NNN.mcap``), the layout
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from dmpctl.control.teacher import Demonstration, teach
 from dmpctl.drivers.sim import SimDriver
 from dmpctl.io.atomic import staged_dir
 from dmpctl.io.bagwrite import DEFAULT_T0_NS, write_demo_bag
@@ -40,7 +41,6 @@ from dmpctl.pegs import DEFAULT_PEG
 from dmpctl.pegs import peg as peg_spec
 from dmpctl.scenario import TAUGHT_HOLE_TOP, UR_JOINTS
 from dmpctl.sim.errors import SimErrors
-from dmpctl.sim.teacher import Demonstration, teach
 
 JOINT_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"

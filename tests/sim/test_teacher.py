@@ -10,12 +10,7 @@ import pandas as pd
 import pytest
 from scipy.signal import butter, sosfiltfilt
 
-from dmpctl.drivers.sim import SimDriver
-from dmpctl.robot.model import RobotModel
-from dmpctl.scenario import HOLE_DEPTH, INSERT_DEPTH, TAUGHT_HOLE_TOP, UR_JOINTS
-from dmpctl.sim.errors import SimErrors
-from dmpctl.sim.scene import Q_REF, Scene
-from dmpctl.sim.teacher import (
+from dmpctl.control.teacher import (
     PRE_INSERT_HEIGHT,
     S_INSERT_END,
     S_RELEASE_END,
@@ -34,6 +29,11 @@ from dmpctl.sim.teacher import (
     teach,
     touch_phases,
 )
+from dmpctl.drivers.sim import SimDriver
+from dmpctl.robot.model import RobotModel
+from dmpctl.scenario import HOLE_DEPTH, INSERT_DEPTH, TAUGHT_HOLE_TOP, UR_JOINTS
+from dmpctl.sim.errors import SimErrors
+from dmpctl.sim.scene import Q_REF, Scene
 
 ROOT = Path(__file__).resolve().parents[2]
 HOLE = np.array([0.012, -0.43, 0.05])  # any hole: the path is defined relative to it

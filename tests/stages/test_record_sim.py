@@ -12,12 +12,12 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 import dmpctl.stages.record as record
+from dmpctl.control.teacher import Demonstration, DemoPath, Hand
 from dmpctl.io.bags import default_typestore, read_recording
 from dmpctl.robot.model import RobotModel
 from dmpctl.scenario import HOLE_DEPTH, TAUGHT_HOLE_TOP, UR_JOINTS
 from dmpctl.sim.errors import SimErrors
 from dmpctl.sim.scene import Q_REF
-from dmpctl.sim.teacher import Demonstration, DemoPath, Hand
 
 N_DEMOS = 3
 
