@@ -10,11 +10,11 @@ import click
 from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     PEG_CHOICES,
-    command_line,
     float_list,
     load_robot,
     robot_options,
 )
+from dmpctl.io.provenance import command_line
 from dmpctl.models import DEFAULT_SCALING, SPACES
 from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar

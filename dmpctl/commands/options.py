@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +67,3 @@ def peg_option(func: Any) -> Any:
         "--peg", type=click.Choice(PEG_CHOICES), default="round", show_default=True,
         help="The peg and hole: the thesis's round one or the DMP lecture's square one (10 mm peg, 10.8 mm hole).",
     )(func)  # fmt: skip
-
-
-def command_line() -> str:
-    return shlex.join(["dmpctl", *sys.argv[1:]])

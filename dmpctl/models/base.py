@@ -7,7 +7,6 @@ space and passed on as that object; nothing downstream indexes the JSON.
 
 from __future__ import annotations
 
-import datetime as dt
 import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
@@ -17,9 +16,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dmpctl import __version__
 from dmpctl.errors import DataError
 from dmpctl.io.files import sha256_file
+from dmpctl.io.provenance import TOOL, utc_now
 from dmpctl.models import DEFAULT_SCALING, SPACES
 from dmpctl.scenario import RATE_HZ
 
@@ -149,8 +148,7 @@ class Provenance:
     @classmethod
     def of(cls, inputs: list[Path], command: str) -> Provenance:
         files = tuple(InputFile(str(p), sha256_file(p)) for p in inputs)
-        created = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-        return cls(files, f"dmpctl {__version__}", command, created)
+        return cls(files, TOOL, command, utc_now())
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from dmpctl.report.evaluation import _save, plt
+from dmpctl.report.png import plt, save_figure
 
 #: The order of the phases in tables and figures, with their colours.
 PHASE_COLOURS = {
@@ -110,7 +110,7 @@ def plot_align_phases(path: Path, episodes: Sequence[Mapping[str, Any]], robot) 
         axes[-1, c].set_xlim(t0, t[-1])
     fig.suptitle("align: search → maximum insertion → align about local z, global z, local y → insert", y=1.0)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def pick_episodes(docs: Sequence[Mapping[str, Any]], n: int = 2) -> list[Mapping[str, Any]]:

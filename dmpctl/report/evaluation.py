@@ -19,20 +19,15 @@ Every plot function takes plain data and a path, writes the PNG atomically and r
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # files only: no screen on a build machine
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from dmpctl.io.atomic import atomic_write_bytes  # noqa: E402
-from dmpctl.output import Table  # noqa: E402
-from dmpctl.report.rates import POOLED  # noqa: E402
+from dmpctl.output import Table
+from dmpctl.report.png import plt, save_figure
+from dmpctl.report.rates import POOLED
 
 #: Marker and colour per outcome class: success green, failures in reds/oranges with distinct markers.
 REASON_STYLE: dict[str, tuple[str, str, str]] = {
@@ -68,14 +63,6 @@ _EXTRA_COLOURS = ("#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd2
 def strategy_style(strategy: str, k: int) -> tuple[str, str, str]:
     """(colour, marker, legend) of a strategy; one a plugin adds gets the k-th spare colour."""
     return STRATEGY_STYLE.get(strategy, (_EXTRA_COLOURS[k % len(_EXTRA_COLOURS)], "^D<>v"[k % 5], strategy))
-
-
-def _save(fig: plt.Figure, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return Path(path)
 
 
 def _style(reason: str) -> tuple[str, str, str]:
@@ -135,7 +122,7 @@ def plot_hole_map(
     label = STRATEGY_STYLE.get(strategy, (None, None, strategy))[2]
     ax.set_title(title or f"{label}: {n_ok} of {len(rows)} holes inserted")
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_rates_vs_radius(path: Path, table: Sequence[Mapping[str, Any]], strategies: Sequence[str]) -> Path:
@@ -172,7 +159,7 @@ def plot_rates_vs_radius(path: Path, table: Sequence[Mapping[str, Any]], strateg
     ax.set_title("Success against distance, with Wilson 95 % intervals")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def yaw_bins(abs_yaw: np.ndarray, per_bin: int = 10, most: int = 6) -> np.ndarray:
@@ -215,7 +202,7 @@ def plot_success_vs_yaw(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
     ax.set_title("Orientation generalisation: success against the hole's yaw")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(loc="lower left", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_traces(
@@ -266,7 +253,7 @@ def plot_traces(
         ax_f.set_ylim(0, min(top * 1.1, 200.0) + 1.0)  # impact spikes clipped at 200 N for readability
     fig.suptitle("Force and insertion depth of selected episodes (dashed: failed)", y=1.0)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_search_paths(path: Path, searches: Sequence[Mapping[str, Any]]) -> Path:
@@ -310,7 +297,7 @@ def plot_search_paths(path: Path, searches: Sequence[Mapping[str, Any]]) -> Path
     ah.set_title(f"{len(times)} of {n_all} searches found the hole")
     ah.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_convergence(
@@ -351,7 +338,7 @@ def plot_convergence(
         ax.legend(fontsize=8)
     fig.suptitle("Iterative learning: every hole's attempts")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _first_contact(episodes: Sequence[Mapping[str, Any]], threshold_n: float = 2.0) -> float | None:

@@ -6,28 +6,15 @@ Every function takes plain arrays and a path, writes the PNG atomically and retu
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # files only: no screen on a build machine
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from dmpctl.io.atomic import atomic_write_bytes  # noqa: E402
+from dmpctl.report.png import plt, save_figure
 
 DEMO_STYLE = {"lw": 0.9, "alpha": 0.55}
 MODEL_STYLE = {"lw": 2.2, "color": "k"}
-
-
-def _save(fig: plt.Figure, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
 
 
 def plot_demos_vs_model(
@@ -65,7 +52,7 @@ def plot_demos_vs_model(
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.07 if nrows == 1 else 0.04, 1, 1))
     fig.legend(loc="lower center", fontsize=8, ncol=min(len(demos) + 1, 10), frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_paths_3d(
@@ -88,7 +75,7 @@ def plot_paths_3d(
     ax.set_zlabel("z [mm]")
     ax.set_title(title)
     ax.legend(fontsize=7, loc="upper left")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_generated(
@@ -129,4 +116,4 @@ def plot_generated(
     ax_z.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -10,15 +10,14 @@ top, in red.
 from __future__ import annotations
 
 import base64
-import datetime as dt
 import html
 import json
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from dmpctl import __version__
 from dmpctl.io.atomic import atomic_write_text
+from dmpctl.io.provenance import TOOL, utc_now
 from dmpctl.report.rates import POOLED, percent
 
 CSS = """
@@ -70,7 +69,6 @@ def key_values(items: Mapping[str, Any]) -> str:
 
 
 def page(title: str, sections: Sequence[tuple[str, str]], banner: str | None = None, intro: str = "") -> str:
-    stamp = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              '<meta name="viewport" content="width=device-width, initial-scale=1">',
              f"<title>{esc(title)}</title><style>{CSS}</style></head><body>"]  # fmt: skip
@@ -81,7 +79,7 @@ def page(title: str, sections: Sequence[tuple[str, str]], banner: str | None = N
         parts.append(f"<p>{intro}</p>")
     for heading, body in sections:
         parts.append(f"<h2>{esc(heading)}</h2>{body}")
-    parts.append(f'<p class="note">written by dmpctl {esc(__version__)} at {esc(stamp)}</p></body></html>')
+    parts.append(f'<p class="note">written by {esc(TOOL)} at {esc(utc_now())}</p></body></html>')
     return "\n".join(parts) + "\n"
 
 

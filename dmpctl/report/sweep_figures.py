@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from dmpctl.report.evaluation import REASON_STYLE, STRATEGY_STYLE, _save, plt
+from dmpctl.report.evaluation import REASON_STYLE, STRATEGY_STYLE
+from dmpctl.report.png import plt, save_figure
 
 
 def plot_hole_rates(path: Path, holes: Sequence[Mapping[str, Any]], strategies: Sequence[str]) -> Path:
@@ -53,7 +54,7 @@ def plot_hole_rates(path: Path, holes: Sequence[Mapping[str, Any]], strategies: 
             scatter, ax=list(axes[0]), fraction=0.03, pad=0.02, label="success rate over robots × teachers"
         )
     fig.suptitle("Where the holes succeed (+: the taught hole)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_reasons(path: Path, reasons: Mapping[str, Mapping[str, int]], strategies: Sequence[str]) -> Path:
@@ -81,7 +82,7 @@ def plot_reasons(path: Path, reasons: Mapping[str, Mapping[str, int]], strategie
     ax.set_xlabel("episodes")
     ax.set_title("Outcome of every episode")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_cells(path: Path, per_cell: Sequence[Mapping[str, Any]], robots: Sequence[int], teachers: Sequence[int],
@@ -111,4 +112,4 @@ def plot_cells(path: Path, per_cell: Sequence[Mapping[str, Any]], robots: Sequen
     if image is not None:
         fig.colorbar(image, ax=list(axes[0]), fraction=0.04, pad=0.02, label="success rate [0–1]")
     fig.suptitle("Success rate [%] per simulated robot and teacher")
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from dmpctl import __version__
 from dmpctl.errors import DataError
 from dmpctl.io.atomic import atomic_write_text
 from dmpctl.io.files import sha256_file
+from dmpctl.io.provenance import make_provenance
 from dmpctl.io.runplan import read_run_plan
 from dmpctl.io.schema import load_schema, read_json, validate_document
 from dmpctl.report.rates import SUMMARY_COLUMNS, csv_text, rate_table
@@ -333,7 +333,7 @@ def evaluate(
         reasons[r["strategy"]][r["reason"]] += 1
 
     not_run: list[dict[str, Any]] = []
-    provenance: dict[str, Any] = {"tool": f"dmpctl {__version__}", "runs": [str(Path(d)) for d in run_dirs]}
+    provenance = make_provenance(command=False, runs=[str(Path(d)) for d in run_dirs])
     if manifest is not None:
         mpath = Path(manifest)
         man = read_json(mpath, "manifest")

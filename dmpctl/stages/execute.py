@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
@@ -58,14 +57,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from dmpctl import __version__, scenario
+from dmpctl import scenario
 from dmpctl.control import strategies as registry
 from dmpctl.control.loop import DEFAULT_FREEZE_SAMPLES, ExecutionLog, Safety, execute
 from dmpctl.control.plan import ForceProfile, JointTrajectory, Plan
 from dmpctl.errors import DataError, DmpctlError
 from dmpctl.io import generated
 from dmpctl.io.atomic import atomic_write_text
-from dmpctl.io.files import sha256_file
+from dmpctl.io.provenance import command_line, make_provenance
 from dmpctl.io.runplan import write_run_plan
 from dmpctl.io.schema import validate_document
 from dmpctl.parallel import run_pool
@@ -492,7 +491,7 @@ def write_learned(out_dir: Path, traj_dir: Path, manifest: dict[str, Any], learn
         atomic_write_text(out_dir / force, (traj_dir / force).read_text(encoding="utf-8"))
     doc = {**manifest, "trajectories": entries, "refused": [], "unreachable": []}
     doc["provenance"] = {**manifest.get("provenance", {}), "learned_from": str(traj_dir / "manifest.json"),
-                         "command": " ".join(sys.argv) if sys.argv else ""}  # fmt: skip
+                         "command": command_line()}  # fmt: skip
     path = out_dir / "manifest.json"
     atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
     return path
@@ -604,12 +603,7 @@ def execute_sim(
         "peg": peg,
     }
     mpath = traj_dir / "manifest.json"
-    provenance = {
-        "tool": f"dmpctl {__version__}",
-        "manifest": str(mpath),
-        "manifest_sha256": sha256_file(mpath),
-        "command": " ".join(sys.argv) if sys.argv else "",
-    }
+    provenance = make_provenance(mpath)
     # the plan first: an interrupted run leaves complete episodes only, and evaluate knows what is missing
     write_run_plan(out_dir, [(j.strategy, j.hole_id) for j in jobs], provenance)
     n_workers = max(1, min(int(workers or os.cpu_count() or 1), len(jobs)))

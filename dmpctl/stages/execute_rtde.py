@@ -45,7 +45,6 @@ lives in the strategy object, not in the logs). ``dry_run=True`` connects to not
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -53,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from dmpctl import __version__, scenario
+from dmpctl import scenario
 from dmpctl.control import strategies as registry
 from dmpctl.control.loop import DEFAULT_FORCE_LIMIT_N, DEFAULT_START_TOL_RAD, ExecutionLog, Safety, execute
 from dmpctl.control.plan import ForceProfile, JointTrajectory, Plan
@@ -64,7 +63,7 @@ from dmpctl.drivers.base import DriverState
 from dmpctl.drivers.rtde import ARRIVAL_TOL_RAD, RobotFault, RTDEDriver, one_line
 from dmpctl.errors import DataError, DmpctlError
 from dmpctl.io import generated
-from dmpctl.io.files import sha256_file
+from dmpctl.io.provenance import make_provenance
 from dmpctl.io.runplan import write_run_plan
 from dmpctl.robot.limits import check_trajectory
 from dmpctl.robot.model import RobotModel
@@ -290,8 +289,7 @@ def execute_rtde(
         "search": _jsonable(search.as_dict()), "iterations": int(iterations),
     }  # fmt: skip
     mpath = traj_dir / "manifest.json"
-    provenance = {"tool": f"dmpctl {__version__}", "manifest": str(mpath), "manifest_sha256": sha256_file(mpath),
-                  "command": " ".join(sys.argv) if sys.argv else ""}  # fmt: skip
+    provenance = make_provenance(mpath)
     # the plan first (every selected episode, logged or not): evaluate then knows what an interruption left out
     write_run_plan(out_dir, [(j.strategy, j.hole_id) for j, _ in jobs], provenance)
     rows: list[dict[str, Any]] = []

@@ -303,11 +303,6 @@ def _summary(out_dir, holes: Holes, rows, refused, unreachable, figures, notes) 
 
 
 def _provenance(options: GenerateOptions) -> dict[str, str]:
-    import datetime as dt
+    from dmpctl.io.provenance import make_provenance
 
-    from dmpctl import __version__
-
-    return {
-        "tool": f"dmpctl {__version__}", "command": options.command,
-        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-    }  # fmt: skip
+    return make_provenance(command=options.command, created=True)

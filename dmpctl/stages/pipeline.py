@@ -29,10 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dmpctl import __version__
 from dmpctl.io.atomic import atomic_write_text
 from dmpctl.io.files import sha256_file
 from dmpctl.io.lock import output_lock
+from dmpctl.io.provenance import make_provenance
 from dmpctl.scenario import GRID_PER_CIRCLE, GRID_RADII_MM
 from dmpctl.stages import execute as _execute
 from dmpctl.stages.fit import FitOptions
@@ -175,7 +175,7 @@ def learn_cell(
             "settings": settings.as_dict(),
             "model_sha256": sha256_file(cell / "model.json"),
             "manifest_sha256": sha256_file(cell / "holes" / "manifest.json"),
-            "tool": f"dmpctl {__version__}",
+            **make_provenance(command=False),
         }
         atomic_write_text(cell / "cell.json", json.dumps(doc, indent=1) + "\n")
     return cell

@@ -32,7 +32,6 @@ import json
 import os
 import platform
 import signal
-import sys
 import threading
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -41,10 +40,10 @@ from itertools import combinations
 from pathlib import Path
 from typing import Any
 
-from dmpctl import __version__
 from dmpctl.errors import DataError, DmpctlError, Interrupted
 from dmpctl.io.atomic import atomic_write_text
 from dmpctl.io.lock import output_lock
+from dmpctl.io.provenance import make_provenance
 from dmpctl.io.schema import read_json, validate_document
 from dmpctl.parallel import run_tasks
 from dmpctl.report.rates import POOLED, SUMMARY_COLUMNS, csv_text, radius_key, rate_table
@@ -134,8 +133,7 @@ def plan_document(plan: SweepPlan) -> dict[str, Any]:
         **plan.as_dict(),
         "holes": [{"hole_id": h.hole_id, "radius_mm": h.radius_mm, "angle_deg": h.angle_deg} for h in holes],
         "episodes": len(plan.cells()) * len(holes) * len(plan.strategies),
-        "tool": f"dmpctl {__version__}",
-        "command": " ".join(sys.argv),
+        **make_provenance(),
     }
 
 
@@ -431,8 +429,7 @@ def provenance(
                       "manifest_sha256": doc.get("manifest_sha256")})  # fmt: skip
     plan_doc = json.loads((out_dir / PLAN_FILE).read_text(encoding="utf-8"))
     return {
-        "tool": f"dmpctl {__version__}",
-        "command": " ".join(sys.argv),
+        **make_provenance(),
         "plan_command": plan_doc.get("command", ""),
         "backend": backend,
         "workers": workers,
