@@ -310,7 +310,7 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
         else:
             if out_dir is None:
                 raise click.UsageError("--driver ros needs --out")
-            from dmpctl.drivers.ros_export import export_ros
+            from dmpctl.stages.ros_export import export_ros
 
             rows = [{"file": str(p)} for p in export_ros(traj_dir, out_dir, ros1=ros1)]
 

@@ -516,10 +516,6 @@ class Scene:
         """A point in the MuJoCo world → the URDF ``base`` frame."""
         return self.R_wb.T @ (np.asarray(p_world, dtype=float) - self.p_wb)
 
-    def rot_world_to_base(self, v_world: np.ndarray) -> np.ndarray:
-        """A free vector (force, torque, axis) from world to base axes; works on (..., 3) arrays."""
-        return np.asarray(v_world, dtype=float) @ self.R_wb
-
     # --- state --------------------------------------------------------------------------------------------
     def set_hole(self, rim_base: np.ndarray, yaw: float = 0.0) -> np.ndarray:
         """Put the block so the hole the pipeline calls ``rim_base``, turned by ``yaw`` [rad] about the

@@ -228,9 +228,6 @@ class Controller:
     def _in_d(self, i: int) -> float:
         return float(self.in_double[self.script.offset + i])
 
-    def _in_i(self, i: int) -> int:
-        return int(self.in_int[self.script.offset + i])
-
     def _script_step(self) -> None:
         """One iteration of the script's main loop (it runs once per cycle, ``sync()``)."""
         if not self.running or self.script is None:

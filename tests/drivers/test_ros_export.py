@@ -21,9 +21,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
-from dmpctl.drivers.ros_export import MAX_GOAL_BYTES, ROS1_ACTION, ROS2_ACTION, export_ros, yaml_float
 from dmpctl.errors import SafetyError
 from dmpctl.scenario import UR_JOINTS
+from dmpctl.stages.ros_export import MAX_GOAL_BYTES, ROS1_ACTION, ROS2_ACTION, export_ros, yaml_float
 
 #: PyYAML's (YAML 1.1) float resolver; a number that does not match is read as int or *string*.
 YAML11_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+][0-9]+)?$")

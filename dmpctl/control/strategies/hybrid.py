@@ -138,10 +138,6 @@ class CartesianMap:
     def _lerp(self, a: np.ndarray, i: int, w: float) -> np.ndarray:
         return a[i] if w == 0.0 else a[i] + w * (a[i + 1] - a[i])
 
-    def tool_point(self, s: float) -> np.ndarray:
-        """The plan's nominal tool point at time index ``s`` [m]."""
-        return self._lerp(self.P, *self.traj.locate(s))
-
     def joints(self, s: float, dx: np.ndarray, dv: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) for the plan at ``s`` moved by ``dx`` (6: x, y, z, rotation vector) at velocity ``dv``;
         the plan's velocity is scaled by ``rate`` (ds/dt)."""

@@ -104,11 +104,6 @@ def _wrap(points: list[str], ros1: bool) -> str:
     return f'{{"trajectory": {trajectory}}}\n'
 
 
-def goal_yaml(t: np.ndarray, Q: np.ndarray, Qd: np.ndarray, ros1: bool = False) -> str:
-    """A FollowJointTrajectory goal (ROS 2) or FollowJointTrajectoryActionGoal (ROS 1) as flow YAML."""
-    return _wrap([_point_yaml(Q[k], Qd[k], float(t[k]), ros1) for k in range(len(t))], ros1)
-
-
 def _decimate(t: np.ndarray, Q: np.ndarray, Qd: np.ndarray, ros1: bool) -> tuple[str, int, float]:
     """The goal YAML with the smallest stride that fits MAX_GOAL_BYTES; (yaml, stride, max deviation rad)."""
     n = len(t)
