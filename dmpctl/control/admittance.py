@@ -22,7 +22,7 @@ Default gains (:func:`default_gains`) and why:
 
 * **M = 1 kg** per axis: a light virtual mass; with D = 600 its time constant (1.7 ms) is below the loop
   period, so the admittance acts as a pure damper at 100 Hz, ``x' ≈ (f_ext - f_ref) / D``, and does not add
-  an oscillating mode to the (much stiffer) arm. DESIGN.md §5: in the prototype M 1 kg, D 600 N·s/m, K only
+  an oscillating mode to the (much stiffer) arm. docs/design/execution.md: in the prototype M 1 kg, D 600 N·s/m, K only
   in z recovered up to ≈2.5 mm of lateral error over 8 approach directions.
 * **D = 600 N·s/m**: 5 N of chamfer force slides the tool at 8 mm/s, enough to cross the 1.9 mm of
   clearance + chamfer in a quarter of a second. A lower D makes the loop gain ``k_arm dt / D`` larger: with

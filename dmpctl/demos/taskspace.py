@@ -1,4 +1,4 @@
-"""Joint-space samples → task-space table: tool point, orientation, base-frame forces (DESIGN.md §2)."""
+"""Joint-space samples → task-space table: tool point, orientation, base-frame forces (docs/design/learning-chain.md)."""
 
 from __future__ import annotations
 

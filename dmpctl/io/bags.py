@@ -1,6 +1,6 @@
 """Read a demonstration recorded as a ROS 1 / ROS 2 bag into a :class:`Recording`.
 
-Accepted inputs (rosbags 0.11.9, DESIGN.md §4): a ROS 1 ``.bag``, a ROS 2 bag directory (``metadata.yaml``
+Accepted inputs (rosbags 0.11.9, docs/design/learning-chain.md): a ROS 1 ``.bag``, a ROS 2 bag directory (``metadata.yaml``
 with sqlite3 or mcap storage) and bare ``.mcap`` / ``.db3`` files — rosbags' ``rosbag2.Reader`` opens the
 storage file directly, so no temporary metadata is needed. Bags with and without embedded message definitions
 are read: Humble-era sqlite3 bags carry none, so a default typestore (Noetic for ROS 1, Humble for ROS 2, both

@@ -1,6 +1,6 @@
 """The Robotiq FT300 ROS 1 driver's custom message, so bags that carry it can be read and written.
 
-The ROS 1 node ``rq_sensor`` (package ``robotiq_ft_sensor``) publishes two topics (DESIGN.md §4):
+The ROS 1 node ``rq_sensor`` (package ``robotiq_ft_sensor``) publishes two topics (docs/design/learning-chain.md):
 
 - ``robotiq_ft_sensor``: ``robotiq_ft_sensor/ft_sensor`` — six float32 (Fx Fy Fz Mx My Mz), **no header**,
   so the only time a bag has for it is the receive (log) time;

@@ -23,7 +23,7 @@ base coordinate system" and the torques about those axes (quoted from memory of 
 the searchable corpus), and a third-party RTDE wrapper's documentation (docs.telekinesis.ai,
 "Get Actual TCP Force") states outright that ``actual_TCP_force`` is "expressed in the robot base frame".
 So ``wrench_frame`` is ``"base"`` (the robot's DH base, not URDF ``base_link``). On a CB3 the value is
-estimated from joint currents, not measured by the FT300 (DESIGN.md §4; UR forum thread 4481).
+estimated from joint currents, not measured by the FT300 (docs/design/learning-chain.md; UR forum thread 4481).
 
 A last line cut short (a recording stopped with Ctrl-C) is dropped with a note; a short or non-numeric line
 anywhere else is a :class:`DataError` with its line number and column. A row repeating the previous one

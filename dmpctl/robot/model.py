@@ -10,7 +10,7 @@ Two fast paths sit beside Pinocchio and are verified against it in the tests:
   type, read from the Pinocchio model), so T configurations cost one vectorised product per joint
   instead of T Pinocchio calls. This is exact for any chain of 1-DOF joints (agrees with Pinocchio to
   ~1e-15), not only for the UR5.
-* ``UrGeometry``: the Denavit–Hartenberg description of a UR arm (DESIGN.md §4), which the analytic IK
+* ``UrGeometry``: the Denavit–Hartenberg description of a UR arm (docs/design/robot.md), which the analytic IK
   (Hawkins 2013) needs. It is *identified* from the URDF, not assumed: the TCP-free tool position is
   linear in the six DH lengths for a fixed configuration, so a least-squares fit over sample
   configurations recovers them, and the model is accepted as UR-type only if DH FK then matches the

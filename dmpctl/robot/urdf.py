@@ -3,7 +3,7 @@
 example-robot-data (6.x) is installed as a cmeel wheel: it ships the files under
 ``site-packages/cmeel.prefix/share/example-robot-data/`` but no importable Python module, so the files are
 found through the distribution's file list (``importlib.metadata``), never through a hard-coded
-site-packages path (DESIGN.md §4).
+site-packages path (docs/design/robot.md).
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def mesh_dir() -> Path:
     """Directory of the UR5 STL collision meshes (``base.stl`` … ``wrist3.stl``).
 
     Meant for MuJoCo's ``<compiler meshdir=… strippath="true"/>``: MuJoCo does not resolve ``package://``
-    and cannot load the ``.dae`` visual meshes, but it loads these STL files (DESIGN.md §5).
+    and cannot load the ``.dae`` visual meshes, but it loads these STL files (docs/design/simulated-cell.md).
     """
     path = example_robot_data_root() / _UR5_COLLISION
     if not path.is_dir():

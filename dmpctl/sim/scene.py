@@ -38,10 +38,10 @@ from dmpctl.pegs import peg as peg_spec
 from dmpctl.sim import square
 from dmpctl.sim.errors import CHAIN_BODIES, SimErrors
 
-# --- physics: verified in the prototype (DESIGN.md §5) and re-measured in tests/sim -----------------------
+# --- physics: verified in the prototype (docs/design/simulated-cell.md) and re-measured in tests/sim -----------------------
 #: 1 ms step: the contact time constant below must stay >= 2 steps.
 TIMESTEP = 0.001
-#: Contact stiffness: time constant 2 ms, critically damped (DESIGN.md §5: in the prototype MuJoCo's softer
+#: Contact stiffness: time constant 2 ms, critically damped (docs/design/simulated-cell.md: in the prototype MuJoCo's softer
 #: 0.02 s default let a peg sink ~1 mm and slip into holes it should miss). Re-measured in this scene: the
 #: peg end pressed on the top sinks 13 µm at 22 N and 40 µm at 67 N; MuJoCo's defaults here gave 2 µm at
 #: 21 N quasi-statically and a slightly more forgiving capture (insertion from 1 / 2 / 3 mm off in 8 / 4 / 0

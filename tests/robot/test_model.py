@@ -11,7 +11,7 @@ from dmpctl import scenario
 from dmpctl.robot.model import ACCELERATION_LIMIT, RobotModel
 from dmpctl.robot.urdf import example_robot_data_root, ur5_urdf_path
 
-# UR5 (CB3) DH table of DESIGN.md §4, written out independently of dmpctl.robot.model
+# UR5 (CB3) DH table of docs/design/robot.md, written out independently of dmpctl.robot.model
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
 DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
