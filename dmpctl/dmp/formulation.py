@@ -36,7 +36,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -114,6 +114,8 @@ class Formulation:
     settle_noise: float = 3.0
     settle_max_tail: float = 2.0
     fit_tail: float = 0.5
+    #: the values ``scaling`` may take (a manifold DMP names them its own way: dmpctl.dmp.lie)
+    scalings: ClassVar[tuple[str, ...]] = SCALINGS
 
     def __post_init__(self) -> None:
         if self.beta_z is None:
@@ -133,8 +135,10 @@ class Formulation:
                 raise DMPError(f"Formulation.{name} must be a finite number >= 0, got {value!r}")
         if isinstance(self.n_basis, bool) or not isinstance(self.n_basis, int) or self.n_basis < 2:
             raise DMPError(f"Formulation.n_basis must be an integer >= 2, got {self.n_basis!r}")
-        if self.scaling not in SCALINGS:
-            raise DMPError(f"Formulation.scaling must be one of {SCALINGS}, got {self.scaling!r}")
+        if self.scaling not in self.scalings:
+            raise DMPError(
+                f"{type(self).__name__}.scaling must be one of {self.scalings}, got {self.scaling!r}"
+            )
         if self.fit_method not in FIT_METHODS:
             raise DMPError(f"Formulation.fit_method must be one of {FIT_METHODS}, got {self.fit_method!r}")
 

@@ -19,9 +19,9 @@ The maps broadcast over leading dimensions so that batches of rollouts share one
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -295,30 +295,14 @@ SCALINGS = ("none", "diagonal")
 
 
 @dataclass(frozen=True)
-class ManifoldFormulation:
+class ManifoldFormulation(Formulation):
     """The choices of a manifold DMP: those of the discrete DMP in its chart
-    (:class:`dmpctl.dmp.formulation.Formulation`, same names and defaults, so a position DMP and an
-    orientation DMP of one Cartesian movement share one canonical system), with the scaling named
-    ``"none"``/``"diagonal"`` (:data:`SCALINGS`)."""
+    (:class:`dmpctl.dmp.formulation.Formulation`, the same fields and defaults, so a position DMP and an
+    orientation DMP of one Cartesian movement share one canonical system), except that the scaling is named
+    ``"none"`` (the default) or ``"diagonal"`` (:data:`SCALINGS`), the chart DMP's ``"none"`` or ``"g-y0"``."""
 
-    alpha_z: float = 25.0
-    beta_z: float | None = None
-    alpha_x: float = 4.6
-    n_basis: int = 60
     scaling: str = "none"
-    fit_method: str = "trajectory"
-    ridge_lambda: float = 1e-8
-    degenerate_tol: float = 0.01
-    settle_rel: float = 1e-4
-    settle_noise: float = 3.0
-    settle_max_tail: float = 2.0
-    fit_tail: float = 0.5
-
-    def __post_init__(self) -> None:
-        if self.scaling not in SCALINGS:
-            raise DMPError(f"scaling must be one of {SCALINGS}, got {self.scaling!r}")
-        fm = self.discrete()  # validates every number
-        object.__setattr__(self, "beta_z", fm.beta_z)
+    scalings: ClassVar[tuple[str, ...]] = SCALINGS
 
     def discrete(self) -> Formulation:
         """The formulation of the discrete DMP in the chart."""
@@ -328,15 +312,40 @@ class ManifoldFormulation:
 
     @classmethod
     def of(cls, fm: Formulation) -> ManifoldFormulation:
-        """The manifold formulation whose chart DMP has formulation ``fm``."""
+        """The manifold formulation whose chart DMP has formulation ``fm`` (its ``"amplitude"``: none)."""
         kw = {f.name: getattr(fm, f.name) for f in dataclasses.fields(cls)}
         kw["scaling"] = "diagonal" if fm.scaling == "g-y0" else "none"
         return cls(**kw)
 
+
+class ChartDMP:
+    """What every manifold DMP (orientation, SPD) is: the discrete DMP ``chart`` of its logarithm at the goal,
+    and the properties that follow from it. A subclass is a frozen dataclass with a ``chart`` field (or
+    property) and its own start, goal and (de)serialisation."""
+
+    chart: DMPModel
+
     @property
-    def omega_n(self) -> float:
-        """√(αz βz): natural frequency of the attractor times τ."""
-        return math.sqrt(self.alpha_z * self.beta_z)
+    def formulation(self) -> ManifoldFormulation:
+        return ManifoldFormulation.of(self.chart.formulation)
+
+    @property
+    def tau(self) -> float:
+        return self.chart.tau
+
+    @property
+    def dt(self) -> float:
+        return self.chart.dt
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Forcing weights, (chart dimension × n_basis)."""
+        return self.chart.weights
+
+    @property
+    def scaled(self) -> np.ndarray:
+        """Which chart components are scaled by the start's log ("diagonal")."""
+        return np.asarray(self.chart.dof_scaling) == "g-y0"
 
 
 def fit_chart(

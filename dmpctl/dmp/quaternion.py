@@ -38,6 +38,7 @@ import numpy as np
 from .errors import DMPError
 from .formulation import DMPModel
 from .lie import (
+    ChartDMP,
     ManifoldFormulation,
     fit_chart,
     left_jacobian,
@@ -63,7 +64,7 @@ NAMES = ("rx", "ry", "rz")
 
 
 @dataclass(frozen=True)
-class QuaternionDMP:
+class QuaternionDMP(ChartDMP):
     """A learned orientation movement: everything needed to regenerate it bit for bit.
 
     ``q0``/``g`` are the demonstrated start and goal (scalar first, same hemisphere relation as in the
@@ -75,28 +76,6 @@ class QuaternionDMP:
     q0: np.ndarray
     g: np.ndarray
     chart: DMPModel
-
-    @property
-    def formulation(self) -> ManifoldFormulation:
-        return ManifoldFormulation.of(self.chart.formulation)
-
-    @property
-    def tau(self) -> float:
-        return self.chart.tau
-
-    @property
-    def dt(self) -> float:
-        return self.chart.dt
-
-    @property
-    def weights(self) -> np.ndarray:
-        """Forcing weights, (3 × n_basis)."""
-        return self.chart.weights
-
-    @property
-    def scaled(self) -> np.ndarray:
-        """Which chart components are scaled by the start's log ("diagonal")."""
-        return np.asarray(self.chart.dof_scaling) == "g-y0"
 
     def to_dict(self) -> dict:
         return {

@@ -16,7 +16,8 @@ import numpy as np
 
 from . import quaternion as qd
 from .errors import DMPError
-from .lie import ManifoldFormulation, matrix_to_quat, qlog, quat_to_matrix, tangent_derivative, vee
+from .formulation import DMPModel
+from .lie import ChartDMP, ManifoldFormulation, matrix_to_quat, qlog, quat_to_matrix, tangent_derivative, vee
 
 
 def so3_log_fast(R: np.ndarray) -> np.ndarray:
@@ -37,7 +38,7 @@ def so3_log_fast(R: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class SO3DMP:
+class SO3DMP(ChartDMP):
     """A learned orientation movement on rotation matrices: the quaternion model of its data."""
 
     quaternion: qd.QuaternionDMP
@@ -51,12 +52,9 @@ class SO3DMP:
         return quat_to_matrix(self.quaternion.g)
 
     @property
-    def tau(self) -> float:
-        return self.quaternion.tau
-
-    @property
-    def weights(self) -> np.ndarray:
-        return self.quaternion.weights
+    def chart(self) -> DMPModel:
+        """The quaternion model's chart DMP: an SO(3) DMP is that model, read and written as matrices."""
+        return self.quaternion.chart
 
     def to_dict(self) -> dict:
         return {**self.quaternion.to_dict(), "kind": "so3"}

@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import DMPError
 from .formulation import DMPModel
-from .lie import ManifoldFormulation, check_time, fit_chart, unforced_chart
+from .lie import ChartDMP, ManifoldFormulation, check_time, fit_chart, unforced_chart
 from .online import DMPState
 from .online import step as chart_step
 from .rollouts import rollout as chart_rollout
@@ -190,33 +190,13 @@ def matrix(y: np.ndarray, Xg: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class SPDDMP:
+class SPDDMP(ChartDMP):
     """A learned SPD profile: start X0, goal Xg, and ``chart``, the discrete DMP of the goal's whitened log
     (goal 0; weights (n(n+1)/2 × n_basis); ``settle_tol`` the distance tolerance per component)."""
 
     X0: np.ndarray
     Xg: np.ndarray
     chart: DMPModel
-
-    @property
-    def formulation(self) -> ManifoldFormulation:
-        return ManifoldFormulation.of(self.chart.formulation)
-
-    @property
-    def tau(self) -> float:
-        return self.chart.tau
-
-    @property
-    def dt(self) -> float:
-        return self.chart.dt
-
-    @property
-    def weights(self) -> np.ndarray:
-        return self.chart.weights
-
-    @property
-    def scaled(self) -> np.ndarray:
-        return np.asarray(self.chart.dof_scaling) == "g-y0"
 
     def to_dict(self) -> dict:
         return {"kind": "spd", "X0": self.X0.tolist(), "Xg": self.Xg.tolist(), "chart": self.chart.to_dict()}

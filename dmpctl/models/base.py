@@ -55,14 +55,7 @@ class FitOptions:
         """The orientation/SPD DMP shares the gains and basis of the position DMP."""
         from dmpctl.dmp.lie import ManifoldFormulation
 
-        fm = self.formulation()
-        return ManifoldFormulation(
-            alpha_z=fm.alpha_z,
-            alpha_x=fm.alpha_x,
-            n_basis=fm.n_basis,
-            scaling="diagonal" if self.scaling == "g-y0" else "none",
-            fit_method=fm.fit_method,
-        )
+        return ManifoldFormulation.of(self.formulation())
 
     def settings(self) -> FitSettings:
         fm = self.formulation()
