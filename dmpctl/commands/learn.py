@@ -1,4 +1,4 @@
-"""The learning commands of ``dmpctl``: convert, fit, generate (registered on the group in :mod:`dmpctl.cli`)."""
+"""The learning commands of ``dmpctl``: convert, fit, generate (registered on the group in :mod:`dmpctl.commands.group`)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ from typing import Any
 
 import click
 
-from dmpctl.cli import cli, handle_errors, json_option, print_summary
+from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     PEG_CHOICES,
-    command_line,
     float_list,
     load_robot,
     robot_options,
 )
+from dmpctl.io.provenance import command_line
 from dmpctl.models import DEFAULT_SCALING, SPACES
 from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
@@ -152,7 +152,7 @@ def fit(inputs, out_path, space, basis, scaling, align, method, orientation, no_
       2. roll out one equivalent trajectory, inverse kinematics, fit it again in joint space.
     The base-frame force profiles are learned the same way. Figures are written beside the model.
     """
-    from dmpctl.models import model_class
+    from dmpctl.models.base import model_class
     from dmpctl.stages.fit import FitOptions
     from dmpctl.stages.fit import fit as run
 

@@ -1,4 +1,4 @@
-"""The robot commands of ``dmpctl``: record, execute, evaluate (registered on the group in :mod:`dmpctl.cli`)."""
+"""The robot commands of ``dmpctl``: record, execute, evaluate (registered on the group in :mod:`dmpctl.commands.group`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from dmpctl.cli import cli, handle_errors, json_option, print_summary
+from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     ROBOT_SEED_HELP,
     float_list,
@@ -310,7 +310,7 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
         else:
             if out_dir is None:
                 raise click.UsageError("--driver ros needs --out")
-            from dmpctl.drivers.ros_export import export_ros
+            from dmpctl.stages.ros_export import export_ros
 
             rows = [{"file": str(p)} for p in export_ros(traj_dir, out_dir, ros1=ros1)]
 

@@ -11,7 +11,7 @@ approach, i.e. pressing into a surface the demonstration only touched).
 A chain that keeps the approach's shape relative to the hole gives 0 in both: the task-space chain with
 ``--scaling none`` at holes of the taught height exactly (the position DMP is linear in its goal). A hole at
 another height shows the attractor's lag, ``-dz (1 + w t) e^(-w t)`` at time ``t`` after the start,
-``w = alpha_z / (2 tau)`` (the closed form of DESIGN.md §3 for the difference of two rollouts).
+``w = alpha_z / (2 tau)`` (the closed form of a critically damped transformation system, docs/design/mathematics.md, for the difference of two rollouts).
 """
 
 from __future__ import annotations

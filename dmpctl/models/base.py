@@ -1,13 +1,13 @@
 """What every learned model shares: the fit and generate options, the settings and provenance it records,
 and the interface each model space implements (:class:`Model`).
 
-A model is read from ``model.json`` once (:func:`dmpctl.io.model.load_model`) into the typed object of its
+A model is read from ``model.json`` once (:func:`dmpctl.models.file.load_model`) into the typed object of its
 space and passed on as that object; nothing downstream indexes the JSON.
 """
 
 from __future__ import annotations
 
-import datetime as dt
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -16,10 +16,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dmpctl import __version__
 from dmpctl.errors import DataError
 from dmpctl.io.files import sha256_file
+from dmpctl.io.provenance import TOOL, utc_now
 from dmpctl.models import DEFAULT_SCALING, SPACES
+from dmpctl.scenario import RATE_HZ
+
+#: Every generated trajectory is sampled at the robot's 100 Hz waypoint rate, whatever the demos' rate was.
+DT = 1.0 / RATE_HZ
 
 
 @dataclass(frozen=True)
@@ -51,14 +55,7 @@ class FitOptions:
         """The orientation/SPD DMP shares the gains and basis of the position DMP."""
         from dmpctl.dmp.lie import ManifoldFormulation
 
-        fm = self.formulation()
-        return ManifoldFormulation(
-            alpha_z=fm.alpha_z,
-            alpha_x=fm.alpha_x,
-            n_basis=fm.n_basis,
-            scaling="diagonal" if self.scaling == "g-y0" else "none",
-            fit_method=fm.fit_method,
-        )
+        return ManifoldFormulation.of(self.formulation())
 
     def settings(self) -> FitSettings:
         fm = self.formulation()
@@ -144,8 +141,7 @@ class Provenance:
     @classmethod
     def of(cls, inputs: list[Path], command: str) -> Provenance:
         files = tuple(InputFile(str(p), sha256_file(p)) for p in inputs)
-        created = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-        return cls(files, f"dmpctl {__version__}", command, created)
+        return cls(files, TOOL, command, utc_now())
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -190,11 +186,12 @@ class GridPlan:
 
 @dataclass
 class Fitted:
-    """A model just fitted, with one summary row per DMP and the figures it can draw."""
+    """A model just fitted, with one summary row per DMP and what its figures show."""
 
     model: Model
     rows: list[dict[str, Any]]
-    figures: Callable[[Path], list[Path]] | None = None
+    #: a :class:`dmpctl.models.taskfit.FitPlot` for the kinematic spaces (the fit stage draws it), else None
+    figures: Any = None
     notes: list[str] = field(default_factory=list)
 
 
@@ -260,3 +257,10 @@ def vector(values: Any, n: int, what: str, path: Path) -> np.ndarray:
 def dmp_row(name: str, dofs: list[str], tau: float, rmse: str) -> dict[str, Any]:
     """One line of fit's summary table."""
     return {"name": name, "dofs": list(dofs), "tau": float(tau), "rmse": rmse}
+
+
+def model_class(space: str) -> type[Model]:
+    """The model class of ``space`` (its module is imported only when it is used)."""
+    if space not in SPACES:
+        raise ValueError(f"unknown model space {space!r} (known: {', '.join(SPACES)})")
+    return importlib.import_module(f"dmpctl.models.{space}").MODEL

@@ -21,10 +21,10 @@ import numpy as np
 from dmpctl.errors import DataError, UnreachableError
 from dmpctl.io.atomic import staged_dir
 from dmpctl.io.generated import NPZ_FILE, NpzTrajectoryWriter, hole_csv
-from dmpctl.io.model import load_model
 from dmpctl.io.tables import csv_bytes
 from dmpctl.models.approach import ApproachReference
 from dmpctl.models.base import GenerateOptions, Model, Trajectory
+from dmpctl.models.file import load_model
 from dmpctl.scenario import GRID_PER_CIRCLE, GRID_RADII_MM
 from dmpctl.stages.holes import Holes, hole_grid, read_holes
 
@@ -351,11 +351,6 @@ def _approach_extremes(made: list[dict[str, Any]]) -> dict[str, float | None]:
 
 
 def _provenance(options: GenerateOptions) -> dict[str, str]:
-    import datetime as dt
+    from dmpctl.io.provenance import make_provenance
 
-    from dmpctl import __version__
-
-    return {
-        "tool": f"dmpctl {__version__}", "command": options.command,
-        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-    }  # fmt: skip
+    return make_provenance(command=options.command, created=True)

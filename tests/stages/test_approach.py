@@ -58,7 +58,7 @@ def test_task_chain_vertical_deviation_is_the_attractors_lag_at_another_height(t
     ]  # the window's first sample
     fm, tau = doc["dmps"]["task"]["formulation"], doc["dmps"]["task"]["tau"]
     w = np.sqrt(fm["alpha_z"] * fm["beta_z"]) / tau
-    lag = dz * (1 + w * t_s) * np.exp(-w * t_s)  # DESIGN.md §3: y - (y_ref + dz) = -dz (1 + w t) e^(-w t)
+    lag = dz * (1 + w * t_s) * np.exp(-w * t_s)  # critically damped: y - (y_ref + dz) = -dz (1 + w t) e^(-w t)
     assert lag > 2e-5  # the case has a vertical answer to find (here ~50 µm)
 
     for h in (1, 2):
