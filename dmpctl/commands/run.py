@@ -133,14 +133,6 @@ def _strategies(text: str | None, driver: str) -> tuple[str, ...]:
     return chosen
 
 
-def _search_settings(peg: str, pattern: str, radius_mm: float | None, depth_mm: float) -> Any:
-    """The search's settings from --search, --search-radius and --insert-depth (the same on every driver)."""
-    from dmpctl.control.strategies.search import SearchSettings
-
-    search = SearchSettings.for_peg(peg, pattern=pattern, depth_m=depth_mm / 1000.0)
-    return search if radius_mm is None else search.with_(radius_m=radius_mm / 1000.0)
-
-
 def _check_peg(traj_dir: Path, peg: str) -> None:
     """Refuse trajectories generated for another peg than the cell's (one line, before anything moves)."""
     from dmpctl.errors import DataError
@@ -156,7 +148,7 @@ def _check_peg(traj_dir: Path, peg: str) -> None:
 def _injections(values: tuple[str, ...]) -> list[Any]:
     """``KIND@SECONDS`` or ``KIND@SECONDS:ID,ID`` (only those holes)."""
     from dmpctl.drivers.sim import FAULTS
-    from dmpctl.stages.execute import Injection
+    from dmpctl.episodes.sim_cell import Injection
 
     out = []
     for text in values:
@@ -247,7 +239,7 @@ Examples:
 )  # fmt: skip
 @click.option(
     "--force-reference", type=click.Choice(["learned", "zero"]), default="learned", show_default=True,
-    help="sim, hybrid: track the learned force profile, or 0 N (pure compliance, the ablation).",
+    help="hybrid: track the learned force profile, or 0 N (pure compliance, the ablation).",
 )  # fmt: skip
 @click.option("--ros1", is_flag=True, help="ros: ROS 1 action name and a ROS 1 bag.")
 @click.option(
@@ -272,26 +264,24 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
     _check_peg(traj_dir, peg)
     if inject_text and driver != "sim":
         raise click.BadParameter("faults are injected in the simulation only", param_hint="--inject")
+
+    def settings() -> dict[str, Any]:  # the same options mean the same on every cell
+        from dmpctl.episodes.settings import strategy_settings
+
+        return strategy_settings(peg, search_pattern=search_pattern, search_radius_mm=search_radius,
+                                 insert_depth_mm=insert_depth, phase_stop=phase_stop,
+                                 force_reference=force_reference, rotational=rotational)  # fmt: skip
+
     with progress_bar(as_json) as progress:
         if driver == "sim":
             if out_dir is None:
                 raise click.UsageError("--driver sim needs --out")
-            from dmpctl.control.strategies import hybrid as hybrid_mod
             from dmpctl.sim.errors import SimErrors
             from dmpctl.stages.execute import execute_sim
 
-            search = _search_settings(peg, search_pattern, search_radius, insert_depth)
-            from dmpctl.control.admittance import default_rotational_gains
-            from dmpctl.control.strategies.align import AlignSettings
-
-            rot = default_rotational_gains() if rotational else None
-            hybrid = hybrid_mod.HybridSettings(
-                phase_stop=phase_stop, force_reference=force_reference, rotational=rot
-            )
-            settings = {"hybrid": hybrid, "search": search, "align": AlignSettings.for_peg(peg, search)}
             rows = execute_sim(
                 traj_dir, out_dir, strategy=chosen, workers=workers, errors=SimErrors(seed=robot_seed),
-                seed=seed, holes=holes, settings=settings, iterations=iterations, inject=_injections(inject_text),
+                seed=seed, holes=holes, settings=settings(), iterations=iterations, inject=_injections(inject_text),
                 force_limit_n=force_limit, progress=progress, peg=peg,
             )  # fmt: skip
         elif driver == "rtde":
@@ -302,9 +292,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
             from dmpctl.stages.execute_rtde import execute_rtde
 
             rows = execute_rtde(
-                traj_dir, host, out_dir, strategy=",".join(chosen), phase_stop=phase_stop, force_limit_n=force_limit,
+                traj_dir, host, out_dir, strategy=",".join(chosen), settings=settings(), force_limit_n=force_limit,
                 approach=approach, dry_run=dry_run, resume=resume, holes=holes, wrench=wrench, progress=progress,
-                search=_search_settings(peg, search_pattern, search_radius, insert_depth),
                 task_depth_m=insert_depth / 1000.0, iterations=iterations, log=lambda m: click.echo(m, err=True),
             )  # fmt: skip
         else:

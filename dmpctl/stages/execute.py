@@ -13,28 +13,15 @@ physical hole k is the true taught hole + Δ_k, and the simulated block is put t
 estimate error (the driver adds it): every hole is off by exactly that error relative to the taught one
 (:func:`plan_jobs`). The arm itself carries the calibration error, so a trajectory planned with the nominal
 model ends off the hole by an amount that grows with the distance from the taught hole (as in the thesis). What only the simulation knows reaches the
-log and the classification through one object, :class:`GroundTruth` (the true rim, the true peg tip), never
-through the driver interface.
+log and the classification through one object, :class:`dmpctl.episodes.sim_cell.GroundTruth` (the true rim,
+the true peg tip), never through the driver interface.
 
-Success (from contact physics only; the sim's truths at the end of the episode, judged against the true
-hole by :func:`dmpctl.sim.insertion.judge`, never against a planned depth):
-
-* inside the hole: the tip within 0.95 mm of the true hole's axis (the 0.9 mm radial clearance, plus 0.05 mm
-  for the 24-sided polygon of the simulated hole); for the square peg within 0.62 mm (a corner of its
-  bore: √2 × the 0.4 mm clearance per side, :mod:`dmpctl.pegs`);
-* engaged: the tip at least 11 mm below the true rim — past the 1 mm chamfer by one peg diameter (10 mm);
-  a peg held up on the surface or the chamfer ends within 1 mm of the rim. Whether it also rests on the
-  bottom of the blind hole (30 mm, where the teacher seated it) is recorded as ``seated``;
-* the run completed: no protective stop of the robot and no stop by the loop's safety checks.
-
-Failure reasons (``reason``): a stop class of the loop (``force_limit``, ``protective_stop``,
-``joint_*_limit``, ``start_pose``, ``timeout``, ``search_timeout``, ``sensor_dropout``, ``sensor_freeze``,
-``servo_timeout``), ``refused`` (the trajectory failed the limit check before anything was sent), else
-``missed`` (the tip ended outside the hole) or ``shallow`` (inside, not deep enough).
-
-Faults (``inject``): a fault of :data:`dmpctl.drivers.sim.FAULTS` at a chosen time of the chosen holes'
-episodes; the executor stops the robot, the episode's log up to the fault is written with the fault as its
-reason, and the next episode starts from a reset cell.
+Success, failure reasons and faults are the simulated cell's (:mod:`dmpctl.episodes.sim_cell`); attempts,
+learning and records the episode layer's (:mod:`dmpctl.episodes.layer`). Failure reasons (``reason``): a stop
+class of the loop (``force_limit``, ``protective_stop``, ``joint_*_limit``, ``start_pose``, ``timeout``,
+``search_timeout``, ``sensor_dropout``, ``sensor_freeze``, ``servo_timeout``), ``refused`` (the trajectory
+failed the limit check before anything was sent), else ``missed`` (the tip ended outside the hole) or
+``shallow`` (inside, not deep enough).
 
 Iterative strategies (ILC): ``iterations`` episodes per hole in one worker, the strategy learning between
 them; one log per iteration (``hole_<id>_it<j>``), and the learned trajectories written as a generate
@@ -42,123 +29,66 @@ directory ``OUT/<strategy>/learned/`` (manifest, trajectories, force profile) th
 positional`` replays.
 
 Outputs (written atomically, one pair per episode, so an interrupted run leaves only complete episodes):
-``OUT/<strategy>/hole_<id>.csv`` (the tick log, columns :data:`LOG_COLUMNS`) and ``OUT/<strategy>/hole_<id>.json``
-(``schemas/execlog.schema.json``: outcome, reason, hole, metrics, settings, provenance).
+``OUT/<strategy>/hole_<id>.csv`` and ``.json`` (:mod:`dmpctl.io.execlog`: the tick log, and outcome, reason,
+hole, metrics, settings, provenance). :func:`simulate` runs the same episodes in memory (``sweep``).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from dmpctl import __version__, scenario
 from dmpctl.control import strategies as registry
-from dmpctl.control.loop import DEFAULT_FREEZE_SAMPLES, ExecutionLog, Safety, execute
 from dmpctl.control.plan import ForceProfile, JointTrajectory, Plan
+from dmpctl.episodes.layer import Episode, Job, Strategies, classify, jsonable, run_episodes, summary_row
+from dmpctl.episodes.settings import DEFAULT_ITERATIONS
+from dmpctl.episodes.sim_cell import SIM_FORCE_LIMIT_N, Injection, SimCell
+from dmpctl.episodes.sink import write_episode, write_learned
 from dmpctl.errors import DataError, DmpctlError
 from dmpctl.io import generated
-from dmpctl.io.atomic import atomic_write_text
+from dmpctl.io.execlog import LOG_COLUMNS
 from dmpctl.io.files import sha256_file
 from dmpctl.io.runplan import write_run_plan
-from dmpctl.io.schema import validate_document
 from dmpctl.parallel import run_pool
 from dmpctl.pegs import DEFAULT_PEG, check_peg
-from dmpctl.sim import insertion
 from dmpctl.sim.errors import SimErrors
 
-#: Force limit of the loop's guard in the simulation [N] (see dmpctl.control.loop).
-SIM_FORCE_LIMIT_N = 60.0
-#: Attempts per hole of an iterative strategy (ILC) unless told.
-DEFAULT_ITERATIONS = 5
-
-REASON_SUCCESS = "success"
-REASON_MISSED = "missed"
-REASON_SHALLOW = "shallow"
-REASON_REFUSED = "refused"
-
-_J = scenario.UR_JOINTS
-#: Columns of the per-episode log CSV, in order (``phase``: index into ``dmpctl.control.loop.PHASES``).
-LOG_COLUMNS: tuple[str, ...] = (
-    "t", "s", "rate", "phase", "iteration", *(f"q_cmd_{j}" for j in _J), *(f"q_meas_{j}" for j in _J),
-    "fx", "fy", "fz", "tx", "ty", "tz", "depth_m", "lateral_m", "hole_dx_m", "hole_dy_m",
-    "offset_x", "offset_y", "offset_z",
-)  # fmt: skip
+__all__ = [
+    "DEFAULT_ITERATIONS", "LOG_COLUMNS", "SIM_FORCE_LIMIT_N", "Injection", "Job", "SimRun", "check_taught_in_cell",
+    "classify", "execute_sim", "plan_jobs", "prepare_sim", "read_manifest", "simulate", "taught_hole_true",
+]  # fmt: skip
 
 Progress = Any  # rich.progress.Progress or anything with add_task/advance
 
 
 @dataclass(frozen=True)
-class Job:
-    """One episode to run: a hole, its trajectory file and a strategy."""
-
-    hole_id: int
-    radius_mm: float
-    angle_deg: float
-    x: float
-    y: float
-    z: float
-    strategy: str
-    traj_path: str
-    rim_nominal: tuple[float, float, float]
-    #: the hole turned about the vertical [deg] (manifest ``yaw_deg``; 0: the taught orientation)
-    yaw_deg: float = 0.0
-
-
-class Injection(NamedTuple):
-    """A fault to inject: ``kind`` (:data:`dmpctl.drivers.sim.FAULTS`) at ``at_s`` seconds of every episode of
-    the holes ``holes`` (None: every hole)."""
-
-    kind: str
-    at_s: float
-    holes: tuple[int, ...] | None = None
-
-    def applies(self, hole_id: int) -> bool:
-        return self.holes is None or hole_id in self.holes
-
-
-@dataclass(frozen=True)
 class Config:
-    """What every worker needs besides the job (pickled once per worker)."""
+    """What every worker needs to build its cell and strategies (pickled once per worker)."""
 
     errors: SimErrors
     seed: int
-    dt: float
-    force_path: str | None
-    settings: Mapping[str, Any]
     force_limit_n: float
-    iterations: int = 1
+    strategies: Strategies
     inject: tuple[Injection, ...] = ()
     peg: str = DEFAULT_PEG
 
 
 @dataclass(frozen=True)
-class GroundTruth:
-    """The simulation's truth about one episode's hole, given to the log and to :func:`classify` explicitly.
+class SimRun:
+    """A checked simulated run, ready to go: its manifest, the jobs and the workers' configuration."""
 
-    ``rim``: true rim centre of the hole [m], base frame (the hole's axis is vertical through it);
-    ``tip``: the true peg tip now [m]. What counts as inserted is :mod:`dmpctl.sim.insertion`'s.
-    """
-
-    rim: np.ndarray
-    tip: Callable[[], np.ndarray]
-
-    def observe(self, state: object = None) -> tuple[float, float, float]:
-        """(tip depth below the rim, tip − axis in x, in y) [m]: the executor's per-tick ``observe`` (the
-        robot's reported state is not needed: the truth is the simulation's)."""
-        p = self.tip()
-        return float(self.rim[2] - p[2]), float(p[0] - self.rim[0]), float(p[1] - self.rim[1])
-
-    def depth_and_lateral(self) -> tuple[float, float]:
-        """(depth below the rim, distance from the axis) of the tip now [m]."""
-        d, dx, dy = self.observe()
-        return d, float(np.hypot(dx, dy))
+    traj_dir: Path
+    manifest: dict[str, Any]
+    strategies: tuple[str, ...]
+    jobs: list[Job]
+    config: Config
 
 
 # --------------------------------------------------------------------------------------------- inputs
@@ -221,24 +151,22 @@ def plan_jobs(
     strategies: Sequence[str],
     holes: Sequence[int] | None,
     taught_rim: np.ndarray | None = None,
+    force: ForceProfile | None = None,
 ) -> list[Job]:
     """The episodes: selected holes (all generated ones by default) × strategies, in manifest order.
 
     Hole k lies at ``taught_rim`` (the true taught hole, :func:`taught_hole_true`; default: the nominal
     ``TAUGHT_HOLE_TOP``) plus its offset from the learned taught goal in ``holes.csv``; the job's
-    ``rim_nominal`` is that point, to which the driver adds hole k's own estimate error.
+    ``rim_nominal`` is that point, to which the driver adds hole k's own estimate error. Every trajectory is
+    read (and so checked) here, once, whatever the number of strategies; ``force``: the plans' force profile.
     """
     entries = {int(e["hole_id"]): e for e in generated.select_holes(traj_dir, manifest, holes)}
-    ids = list(entries)
     goal = np.asarray(manifest["taught_goal"], dtype=float)
     taught = np.asarray(scenario.TAUGHT_HOLE_TOP if taught_rim is None else taught_rim, dtype=float)
+    plans = {h: _plan(traj_dir / e["file"], h, float(manifest["dt"]), force) for h, e in entries.items()}
     jobs = []
     for strategy in strategies:
-        for h in ids:
-            e = entries[h]
-            file = traj_dir / e["file"]
-            if not file.is_file():
-                raise DataError(file, "trajectory file listed in manifest.json is missing")
+        for h, e in entries.items():
             x, y = float(e.get("x", goal[0])), float(e.get("y", goal[1]))
             rim = taught + np.array([x - goal[0], y - goal[1], 0.0])
             jobs.append(
@@ -250,12 +178,64 @@ def plan_jobs(
                     y,
                     float(e.get("z", goal[2])),
                     strategy,
-                    str(file),
+                    str(traj_dir / e["file"]),
                     tuple(float(v) for v in rim),
+                    plans[h],
                     float(e.get("yaw_deg", 0.0)),
                 )  # fmt: skip
             )
     return jobs
+
+
+def _plan(file: Path, hole_id: int, dt: float, force: ForceProfile | None) -> Plan:
+    """The hole's plan through the one reader of generate's output (t from 0)."""
+    if not file.is_file():
+        raise DataError(file, "trajectory file listed in manifest.json is missing")
+    _, t, Q, Qd = generated.read_trajectory(file.parent, {"file": file.name, "hole_id": hole_id}, dt)
+    return Plan(hole_id, JointTrajectory(t, Q, Qd), force, str(file))
+
+
+def prepare_sim(
+    traj_dir: str | Path,
+    strategy: str | Sequence[str] = "all",
+    errors: SimErrors | None = None,
+    seed: int = 0,
+    holes: Sequence[int] | None = None,
+    *,
+    settings: Mapping[str, Any] | None = None,
+    iterations: int = DEFAULT_ITERATIONS,
+    inject: Sequence[Injection] = (),
+    force_limit_n: float = SIM_FORCE_LIMIT_N,
+    peg: str = DEFAULT_PEG,
+) -> SimRun:
+    """Check every input of a simulated run and plan its jobs (arguments: :func:`execute_sim`): a bad file
+    fails here, with its name, before the first episode."""
+    from dmpctl.drivers.sim import FAULTS, SimDriver
+
+    traj_dir = Path(traj_dir)
+    chosen = registry.parse(strategy)
+    if int(iterations) < 1:
+        raise ValueError(f"iterations must be >= 1, got {iterations}")
+    for inj in inject:
+        if inj.kind not in FAULTS:
+            raise ValueError(f"unknown fault {inj.kind!r}; one of {', '.join(FAULTS)}")
+    for name in chosen:
+        if registry.module(name).NEEDS_WRENCH and not SimDriver.has_wrench:
+            raise DmpctlError(f"strategy {name} needs a force sensor; the sim driver has none")
+    manifest = read_manifest(traj_dir)
+    try:
+        peg = check_peg(manifest.get("peg"), peg, "the manifest")
+    except ValueError as exc:
+        raise DataError(traj_dir / "manifest.json", str(exc)) from None
+    errors = errors if errors is not None else SimErrors(seed=int(seed))
+    check_taught_in_cell(traj_dir, manifest, taught_hole_true(errors))
+    force = None
+    if any(registry.module(name).NEEDS_WRENCH for name in chosen):
+        force = ForceProfile(*generated.read_force(traj_dir, manifest))
+    jobs = plan_jobs(traj_dir, manifest, chosen, holes, taught_hole_true(errors), force)
+    strategies = Strategies(dict(settings or {}), int(iterations))
+    cfg = Config(errors, int(seed), float(force_limit_n), strategies, tuple(inject), peg)
+    return SimRun(traj_dir, manifest, chosen, jobs, cfg)
 
 
 # --------------------------------------------------------------------------------------------- workers
@@ -263,266 +243,64 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(config: Config) -> None:
-    """Build the simulator and the robot model once per process (spawn-safe: everything from the config)."""
-    from dmpctl.drivers.sim import SimDriver
-    from dmpctl.robot.model import RobotModel
-
+    """Build the simulated cell once per process (spawn-safe: everything from the config)."""
     _WORKER.clear()
     _WORKER["config"] = config
-    _WORKER["driver"] = SimDriver(config.errors, seed=config.seed, peg=config.peg)
-    _WORKER["robot"] = RobotModel.load()
-    force = None
-    if config.force_path:
-        path = Path(config.force_path)
-        force = ForceProfile(*generated.read_force(path.parent, {"force_profile": path.name}))
-    _WORKER["force"] = force
+    _WORKER["cell"] = SimCell(config.errors, config.seed, config.peg, config.force_limit_n, config.inject)
 
 
-def classify(log: ExecutionLog, depth: float, lateral: float, peg: str | None = None) -> tuple[bool, str]:
-    """(success, reason class) of an episode from the sim's truths at its end (see module docstring); ``peg``
-    picks the hole's clearance (None: round)."""
-    if log.protective_stop:
-        return False, "protective_stop"
-    if log.outcome != "completed":
-        return False, log.stop
-    verdict = insertion.judge(depth, lateral, peg)
-    return verdict == insertion.INSERTED, REASON_SUCCESS if verdict == insertion.INSERTED else verdict
-
-
-def _detail(
-    reason: str, log: ExecutionLog | None, depth: float, lateral: float, peg: str | None = None
-) -> str:
-    where = f"tip {depth * 1000:.1f} mm deep, {lateral * 1000:.2f} mm off the hole axis"
-    if reason == REASON_SUCCESS:
-        seated = ", seated on the bottom" if insertion.seated(depth, lateral, peg) else ""
-        return f"inserted: {where}{seated}"
-    if reason == REASON_MISSED:
-        return f"missed the hole: {where} (inside means <= {insertion.lateral_tol(peg) * 1000:.2f} mm)"
-    if reason == REASON_SHALLOW:
-        return f"not deep enough: {where} (needs >= {insertion.min_depth(peg) * 1000:.1f} mm)"
-    return f"{log.reason if log is not None else reason}; {where}"
-
-
-def _episode(job: Job, strategy: Any, iteration: int, injection: Injection | None) -> dict[str, Any]:
-    """One episode of ``strategy`` at the job's hole in this process's simulator: log arrays and record."""
-    from dmpctl.robot.limits import check_trajectory
-
-    cfg: Config = _WORKER["config"]
-    driver, robot = _WORKER["driver"], _WORKER["robot"]
-    t, Q, Qd = read_job_trajectory(job, cfg.dt)
-    plan = Plan(job.hole_id, JointTrajectory(t, Q, Qd), _WORKER["force"], job.traj_path)
-    driver.reset(Q[0], np.asarray(job.rim_nominal), np.deg2rad(job.yaw_deg))
-    if injection is not None:
-        driver.inject(injection.kind, injection.at_s)
-    truth = GroundTruth(driver.hole_rim_true(), driver.peg_tip_true)
-    problems = check_trajectory(t, Q, Qd, robot)
-    log: ExecutionLog | None = None
-    if problems:
-        reason, success = REASON_REFUSED, False
-    else:
-        log = execute(driver, plan, strategy, robot, _safety(cfg), truth.observe)
-    depth, lateral = truth.depth_and_lateral()
-    if log is not None:
-        success, reason = classify(log, depth, lateral, cfg.peg)
-    detail = "; ".join(problems[:3]) if problems else _detail(reason, log, depth, lateral, cfg.peg)
-    record = {
-        "peg": cfg.peg,
-        "success": bool(success),
-        "reason": reason,
-        "detail": detail,
-        "iteration": int(iteration),
-        "outcome": log.outcome if log is not None else "refused",
-        "stop": log.stop if log is not None else REASON_REFUSED,
-        "protective_stop": bool(log.protective_stop) if log is not None else False,
-        "final_depth_m": float(depth),
-        "final_lateral_m": float(lateral),
-        "seated": bool(success and insertion.seated(depth, lateral, cfg.peg)),
-        "peak_force_n": log.peak_force if log is not None else 0.0,
-        "true_hole_rim": [float(v) for v in truth.rim],
-        "true_hole_yaw_deg": float(np.degrees(driver.hole_yaw_true())),
-        "ticks": int(len(log.t)) if log is not None else 0,
-        "duration_s": float(log.duration_s) if log is not None else 0.0,
-        "sim_time_s": float(len(log.t) * driver.dt) if log is not None else 0.0,
-        "wall_time_s": float(log.wall_s) if log is not None else 0.0,
-        "compute_ms_per_tick": _compute_stats(log),
-        "strategy_result": _jsonable(log.info) if log is not None else {},
-        "injected": None if injection is None else {"kind": injection.kind, "at_s": injection.at_s},
-    }
-    table = _log_table(log, iteration) if log is not None else None
-    return {"job": job, "record": record, "table": table, "log": log}
-
-
-def read_job_trajectory(job: Job, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The job's trajectory (t from 0, Q, Qd) through the one reader of generate's output."""
-    path = Path(job.traj_path)
-    _, t, Q, Qd = generated.read_trajectory(path.parent, {"file": path.name, "hole_id": job.hole_id}, dt)
-    return t, Q, Qd
-
-
-def _safety(cfg: Config) -> Safety:
-    # the freeze detector relies on a live sensor's noise: an ideal, noise-free simulated sensor repeats itself
-    freeze = DEFAULT_FREEZE_SAMPLES if cfg.errors.force_noise_n > 0 else 0
-    return Safety(force_limit_n=cfg.force_limit_n, freeze_samples=freeze)
-
-
-def run_hole(job: Job) -> list[dict[str, Any]]:
+def run_hole(job: Job) -> list[Episode]:
     """Every episode of the job's hole and strategy (``iterations`` of them for an iterative strategy)."""
-    cfg: Config = _WORKER["config"]
-    module = registry.module(job.strategy)
-    strategy = registry.make(job.strategy, cfg.settings)
-    injection = next((i for i in cfg.inject if i.applies(job.hole_id)), None)
-    runs = cfg.iterations if module.ITERATIVE else 1
-    results = []
-    for it in range(1, runs + 1):
-        res = _episode(job, strategy, it, injection)
-        results.append(res)
-        if res["log"] is None:  # refused: nothing to learn from, nothing else to try
-            break
-        if module.ITERATIVE:
-            update = strategy.learn(res["log"], res["record"]["success"])
-            res["record"]["strategy_result"]["learning"] = _jsonable(update)
-    if module.ITERATIVE and results[-1]["log"] is not None:
-        results[-1]["learned"] = strategy.learned()
-    for res in results:
-        del res["log"]  # the arrays are in the table; the log object need not travel back
-    return results
+    episodes: list[Episode] = []
+    run_episodes([job], _WORKER["cell"], _WORKER["config"].strategies, episodes.append)
+    return episodes
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, np.bool_ | bool):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.floating | float):
-        return float(v) if np.isfinite(v) else None
-    return v
-
-
-def _compute_stats(log: ExecutionLog | None) -> dict[str, float]:
-    if log is None or len(log.compute_s) == 0:
-        return {"median": 0.0, "p99": 0.0, "max": 0.0}
-    c = log.compute_s * 1000.0
-    return {"median": float(np.median(c)), "p99": float(np.percentile(c, 99)), "max": float(c.max())}
-
-
-def _log_table(log: ExecutionLog, iteration: int) -> np.ndarray:
-    n = len(log.t)
-    cols = [
-        log.t[:, None], log.s[:, None], log.rate[:, None], log.phase[:, None], np.full((n, 1), iteration),
-        log.q_cmd, log.q_meas, log.wrench, log.depth[:, None], log.lateral[:, None], log.hole_dxy, log.offset,
-    ]  # fmt: skip
-    return np.hstack(cols)
+def simulate(run: SimRun) -> list[Episode]:
+    """Every episode of ``run`` in this process, in memory (nothing written): strategy, hole, iteration."""
+    _init_worker(run.config)
+    try:
+        return [ep for job in run.jobs for ep in run_hole(job)]
+    finally:
+        _WORKER.clear()
 
 
 # --------------------------------------------------------------------------------------------- outputs
-_INTEGER_COLUMNS = {LOG_COLUMNS.index("phase"), LOG_COLUMNS.index("iteration")}
-
-
-def _csv_text(table: np.ndarray) -> str:
-    lines = [",".join(LOG_COLUMNS)]
-    fmt = [("{:.0f}" if j in _INTEGER_COLUMNS else "{:.9g}").format for j in range(len(LOG_COLUMNS))]
-    lines += [",".join(f(v) for f, v in zip(fmt, row, strict=True)) for row in table]
-    return "\n".join(lines) + "\n"
-
-
-def episode_stem(hole_id: int, iteration: int, iterative: bool) -> str:
-    """File stem of an episode's log: ``hole_<id>``, or ``hole_<id>_it<j>`` for an iterative strategy."""
-    return f"hole_{hole_id}_it{iteration}" if iterative else f"hole_{hole_id}"
-
-
-def write_episode(out_dir: Path, result: dict[str, Any], settings: dict[str, Any], provenance: dict) -> Path:
-    """Write ``<strategy>/<stem>.csv`` then ``.json`` (the JSON last: its presence means complete)."""
-    job: Job = result["job"]
-    rec = result["record"]
-    folder = out_dir / job.strategy
-    stem = episode_stem(job.hole_id, rec["iteration"], registry.module(job.strategy).ITERATIVE)
-    log_file = None
-    if result["table"] is not None:
-        log_file = f"{stem}.csv"
-        atomic_write_text(folder / log_file, _csv_text(result["table"]))
-    doc = {
-        "format": "dmpctl.execlog",
-        "version": 2,
-        "strategy": job.strategy,
-        "hole": {
-            "hole_id": job.hole_id,
-            "radius_mm": job.radius_mm,
-            "angle_deg": job.angle_deg,
-            "x": job.x,
-            "y": job.y,
-            "z": job.z,
-            "yaw_deg": job.yaw_deg,
-            "rim_nominal": list(job.rim_nominal),
-        },  # fmt: skip
-        "trajectory": job.traj_path,
-        "log_file": log_file,
-        **rec,
-        "criteria": rec.get("criteria", insertion.criteria(rec.get("peg"))),  # a robot's are its own
-        "settings": settings,
-        "provenance": provenance,
-    }
-    path = folder / f"{stem}.json"
-    validate_document(doc, "execlog", path)
-    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
-    return path
-
-
-def write_learned(out_dir: Path, traj_dir: Path, manifest: dict[str, Any], learned: dict[int, Any]) -> Path:
-    """The learned trajectories as a generate directory (manifest last), replayable by ``execute``."""
-    from dmpctl.io.atomic import atomic_write_bytes
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    entries = []
-    for e in manifest["trajectories"]:
-        h = int(e["hole_id"])
-        if h not in learned:
-            continue
-        traj: JointTrajectory = learned[h]
-        name = f"hole_{h}.csv"
-        atomic_write_bytes(out_dir / name, generated.hole_csv(traj.t, traj.q, traj.qd, list(_J)))
-        entries.append({**e, "file": name, "samples": len(traj.t), "duration_s": float(traj.t[-1])})
-    force = manifest.get("force_profile")
-    if force:
-        atomic_write_text(out_dir / force, (traj_dir / force).read_text(encoding="utf-8"))
-    doc = {**manifest, "trajectories": entries, "refused": [], "unreachable": []}
-    doc["provenance"] = {**manifest.get("provenance", {}), "learned_from": str(traj_dir / "manifest.json"),
-                         "command": " ".join(sys.argv) if sys.argv else ""}  # fmt: skip
-    path = out_dir / "manifest.json"
-    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
-    return path
-
-
-def _summary_row(result: dict[str, Any]) -> dict[str, Any]:
-    job, rec = result["job"], result["record"]
-    return {
-        "hole_id": job.hole_id,
-        "radius_mm": job.radius_mm,
-        "angle_deg": job.angle_deg,
-        "yaw_deg": job.yaw_deg,
-        "peg": rec.get("peg", DEFAULT_PEG),
-        "strategy": job.strategy,
-        "iteration": rec["iteration"],
-        "success": rec["success"],
-        "reason": rec["reason"],
-        "depth_mm": rec["final_depth_m"] * 1000.0,
-        "lateral_mm": rec["final_lateral_m"] * 1000.0,
-        "peak_force_n": rec["peak_force_n"],
-        "duration_s": rec["duration_s"],
-    }
-
-
 def _settings_doc(v: Any) -> Any:
     if is_dataclass(v) and not isinstance(v, type):
         return _settings_doc(v.as_dict() if hasattr(v, "as_dict") else asdict(v))
     if isinstance(v, Mapping):
         return {str(k): _settings_doc(x) for k, x in v.items()}
-    return _jsonable(v)
+    return jsonable(v)
+
+
+def settings_document(run: SimRun) -> dict[str, Any]:
+    """The ``settings`` every log of the run records."""
+    cfg, chosen = run.config, run.strategies
+    settings = cfg.strategies.settings
+    return {
+        "errors": asdict(cfg.errors),
+        "seed": cfg.seed,
+        "force_limit_n": cfg.force_limit_n,
+        "strategies": {name: _settings_doc(settings.get(name, {})) for name in chosen},
+        "hybrid": _settings_doc(settings.get("hybrid", registry.module("hybrid").HybridSettings())),
+        "iterations": int(cfg.strategies.iterations),
+        "inject": [i._asdict() for i in cfg.inject],
+        "taught_hole_true": [float(v) for v in taught_hole_true(cfg.errors)],
+        "driver": "sim",
+        "peg": cfg.peg,
+    }
+
+
+def _write_all_learned(out_dir: Path, run: SimRun, episodes: Sequence[Episode]) -> None:
+    for name in run.strategies:
+        learned = {
+            ep.job.hole_id: ep.learned
+            for ep in episodes
+            if ep.job.strategy == name and ep.learned is not None
+        }
+        if learned:
+            write_learned(out_dir / name / "learned", run.traj_dir, run.manifest, learned)
 
 
 # --------------------------------------------------------------------------------------------- the stage
@@ -546,99 +324,55 @@ def execute_sim(
     """Run every selected hole with the chosen strategies in the simulator; one summary row per episode.
 
     ``strategy``: a comma list or sequence of :func:`dmpctl.control.strategies.names` ("all" = every one).
-    ``settings``: per-strategy settings (:func:`dmpctl.control.strategies.make`). ``errors``: the simulated
-    robot's error sources (default: :class:`SimErrors` with its default magnitudes and ``seed``); ``seed``
-    also seeds the sensor noise (the same stream at every reset, so an episode does not depend on which
-    worker ran it or when). ``iterations``: attempts per hole of an iterative strategy. ``inject``: faults.
-    ``peg``: the cell's peg and hole; trajectories generated for another peg are refused (DataError). The
-    holes are turned by the manifest's ``yaw_deg``.
+    ``settings``: per-strategy settings (:func:`dmpctl.episodes.settings.strategy_settings`). ``errors``: the
+    simulated robot's error sources (default: :class:`SimErrors` with its default magnitudes and ``seed``);
+    ``seed`` also seeds the sensor noise. ``iterations``: attempts per hole of an iterative strategy.
+    ``inject``: faults. ``peg``: the cell's peg and hole; trajectories generated for another peg are refused
+    (DataError). The holes are turned by the manifest's ``yaw_deg``.
     ``workers``: processes (default: the number of cores; 1 runs in this process). Rows are in the order
     strategy, hole as in the manifest, iteration. Raises DataError for a bad manifest, trajectory or force
     file, ValueError for an unknown strategy or fault.
     """
-    from dmpctl.drivers.sim import FAULTS, SimDriver
-
-    traj_dir, out_dir = Path(traj_dir), Path(out_dir)
-    chosen = registry.parse(strategy)
-    if int(iterations) < 1:
-        raise ValueError(f"iterations must be >= 1, got {iterations}")
-    for inj in inject:
-        if inj.kind not in FAULTS:
-            raise ValueError(f"unknown fault {inj.kind!r}; one of {', '.join(FAULTS)}")
-    for name in chosen:
-        if registry.module(name).NEEDS_WRENCH and not SimDriver.has_wrench:
-            raise DmpctlError(f"strategy {name} needs a force sensor; the sim driver has none")
-    for name in chosen:  # logs of an earlier run would be mixed into evaluate
+    out_dir = Path(out_dir)
+    for name in registry.parse(strategy):  # logs of an earlier run would be mixed into evaluate
         old = sorted((out_dir / name).glob("hole_*.json"))
         if old:
             raise DataError(out_dir / name, f"already holds {len(old)} execution log(s); use another --out")
-    manifest = read_manifest(traj_dir)
-    try:
-        peg = check_peg(manifest.get("peg"), peg, "the manifest")
-    except ValueError as exc:
-        raise DataError(traj_dir / "manifest.json", str(exc)) from None
-    errors = errors if errors is not None else SimErrors(seed=int(seed))
-    check_taught_in_cell(traj_dir, manifest, taught_hole_true(errors))
-    jobs = plan_jobs(traj_dir, manifest, chosen, holes, taught_hole_true(errors))
-    dt = float(manifest["dt"])
-    # validate every input before the first episode: a bad file fails fast, with its name
-    for job in {(j.traj_path, j.hole_id): j for j in jobs}.values():
-        read_job_trajectory(job, dt)
-    force_path = None
-    if any(registry.module(name).NEEDS_WRENCH for name in chosen):
-        generated.read_force(traj_dir, manifest)
-        force_path = str(traj_dir / manifest["force_profile"])
-    strategy_settings = dict(settings or {})
-    cfg = Config(errors, int(seed), dt, force_path, strategy_settings, float(force_limit_n), int(iterations),
-                 tuple(inject), peg)  # fmt: skip
-    settings_doc = {
-        "errors": asdict(errors),
-        "seed": int(seed),
-        "force_limit_n": float(force_limit_n),
-        "strategies": {name: _settings_doc(strategy_settings.get(name, {})) for name in chosen},
-        "hybrid": _settings_doc(strategy_settings.get("hybrid", registry.module("hybrid").HybridSettings())),
-        "iterations": int(iterations),
-        "inject": [i._asdict() for i in inject],
-        "taught_hole_true": [float(v) for v in taught_hole_true(errors)],
-        "driver": "sim",
-        "peg": peg,
-    }
-    mpath = traj_dir / "manifest.json"
+    run = prepare_sim(traj_dir, strategy, errors, seed, holes, settings=settings, iterations=iterations,
+                      inject=inject, force_limit_n=force_limit_n, peg=peg)  # fmt: skip
+    settings_doc = settings_document(run)
+    mpath = run.traj_dir / "manifest.json"
     provenance = {
         "tool": f"dmpctl {__version__}",
         "manifest": str(mpath),
         "manifest_sha256": sha256_file(mpath),
         "command": " ".join(sys.argv) if sys.argv else "",
     }
+    jobs = run.jobs
     # the plan first: an interrupted run leaves complete episodes only, and evaluate knows what is missing
     write_run_plan(out_dir, [(j.strategy, j.hole_id) for j in jobs], provenance)
     n_workers = max(1, min(int(workers or os.cpu_count() or 1), len(jobs)))
     task = progress.add_task("execute (sim)", total=len(jobs)) if progress is not None else None
-    results: dict[int, list[dict[str, Any]]] = {}
+    results: dict[int, list[Episode]] = {}
 
-    def collect(i: int, hole_results: list[dict[str, Any]]) -> None:
-        for result in hole_results:
-            write_episode(out_dir, result, settings_doc, provenance)
+    def collect(i: int, episodes: list[Episode]) -> None:
+        for ep in episodes:
+            write_episode(out_dir, ep, settings_doc, provenance)
             if on_result is not None:
-                on_result(_summary_row(result))
-        results[i] = hole_results
+                on_result(summary_row(ep))
+        results[i] = episodes
         if progress is not None:
             progress.advance(task)
 
     if n_workers == 1:
-        _init_worker(cfg)
+        _init_worker(run.config)
         try:
             for i, job in enumerate(jobs):
                 collect(i, run_hole(job))
         finally:
             _WORKER.clear()
     else:  # spawned workers (one BLAS thread each); Ctrl-C stops them within seconds, keeping finished episodes
-        run_pool(run_hole, jobs, collect, n_workers, initializer=_init_worker, initargs=(cfg,))
-    ordered = [r for i in range(len(jobs)) for r in results[i]]
-    for name in chosen:
-        learned = {
-            r["job"].hole_id: r["learned"] for r in ordered if r["job"].strategy == name and "learned" in r
-        }
-        if learned:
-            write_learned(out_dir / name / "learned", traj_dir, manifest, learned)
-    return [_summary_row(r) for r in ordered]
+        run_pool(run_hole, jobs, collect, n_workers, initializer=_init_worker, initargs=(run.config,))
+    ordered = [ep for i in range(len(jobs)) for ep in results[i]]
+    _write_all_learned(out_dir, run, ordered)
+    return [summary_row(ep) for ep in ordered]

@@ -3,8 +3,8 @@
 A *cell* is one simulated robot (``robot_seed``: its calibration and hole-estimate errors) taught by one
 simulated teacher (``teacher_seed``): ``record --sim`` → ``convert`` → ``fit`` → ``generate``, exactly the
 commands of ``make demo`` as stage functions (no subprocesses). An *episode* is one hole of that cell's grid
-executed with one strategy on the same robot (``execute --driver sim``, sensor noise seeded by
-``noise_seed``). Both are pure functions of the seeds and :class:`StudySettings`: the same inputs give the
+executed with one strategy on the same robot (the episodes of ``execute --driver sim``, run in memory,
+sensor noise seeded by ``noise_seed``). Both are pure functions of the seeds and :class:`StudySettings`: the same inputs give the
 same numbers in any process, on any worker, in any order.
 
 When a stage's signature changes, this module is what changes; :mod:`dmpctl.stages.sweep` only sees
@@ -24,17 +24,17 @@ import hashlib
 import inspect
 import json
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from dmpctl import __version__
+from dmpctl.episodes.settings import DEFAULT_ITERATIONS
+from dmpctl.episodes.sim_cell import SIM_FORCE_LIMIT_N
 from dmpctl.io.atomic import atomic_write_text
 from dmpctl.io.files import sha256_file
 from dmpctl.io.lock import output_lock
 from dmpctl.scenario import GRID_PER_CIRCLE, GRID_RADII_MM
-from dmpctl.stages import execute as _execute
 from dmpctl.stages.fit import FitOptions
 from dmpctl.stages.record import record_sim
 
@@ -57,9 +57,9 @@ class StudySettings:
     method: str | None = FitOptions.method
     orientation: str = FitOptions.orientation
     noise_seed: int = 0
-    force_limit_n: float = _execute.SIM_FORCE_LIMIT_N
+    force_limit_n: float = SIM_FORCE_LIMIT_N
     phase_stop: bool = False
-    iterations: int = _execute.DEFAULT_ITERATIONS
+    iterations: int = DEFAULT_ITERATIONS
     search_pattern: str = "spiral"
     search_radius_mm: float | None = None
     #: record/execute --peg, and generate --yaw-spread (seed 0: every cell gets the same turned grid)
@@ -124,15 +124,12 @@ def parse_strategies(text: str) -> tuple[str, ...]:
 
 
 def _strategy_settings(settings: StudySettings) -> dict[str, Any]:
-    """execute's per-strategy settings, as ``dmpctl execute`` builds them from its options."""
-    from dmpctl.control.strategies import hybrid, search
-    from dmpctl.control.strategies.align import AlignSettings
+    """execute's per-strategy settings from the study's (sweep has no --insert-depth: the search runs without
+    a surface depth)."""
+    from dmpctl.episodes.settings import strategy_settings
 
-    found = search.SearchSettings.for_peg(settings.peg, pattern=settings.search_pattern)
-    if settings.search_radius_mm is not None:
-        found = found.with_(radius_m=settings.search_radius_mm / 1000.0)
-    return {"hybrid": hybrid.HybridSettings(phase_stop=settings.phase_stop), "search": found,
-            "align": AlignSettings.for_peg(settings.peg, found)}  # fmt: skip
+    return strategy_settings(settings.peg, search_pattern=settings.search_pattern,
+                             search_radius_mm=settings.search_radius_mm, phase_stop=settings.phase_stop)  # fmt: skip
 
 
 def planned_holes(settings: StudySettings) -> list[PlannedHole]:
@@ -244,28 +241,27 @@ def run_episode(
                 row = {**base, "iteration": 1, "success": False, "depth_mm": None, "peak_force_n": None,
                        "duration_s": None, "reason": kind, "lateral_mm": None}  # fmt: skip
                 return {"rows": [row], "detail": f"generate {kind}: {e['reason']}"}
-    with tempfile.TemporaryDirectory(prefix="dmpctl-episode-") as tmp:
-        out = Path(tmp) / "run"
-        results = _execute.execute_sim(
-            traj_dir, out, strategy=strategy, workers=1, errors=SimErrors(seed=int(robot_seed)),
-            seed=settings.noise_seed, holes=[hole.hole_id], settings=_strategy_settings(settings),
-            iterations=settings.iterations, force_limit_n=settings.force_limit_n, peg=settings.peg,
-        )  # fmt: skip
-        logs = sorted(out.glob(f"{strategy}/hole_{hole.hole_id}*.json"))
-        docs = [json.loads(p.read_text(encoding="utf-8")) for p in logs]
+    from dmpctl.episodes.layer import summary_row
+    from dmpctl.stages.execute import prepare_sim, simulate
+
+    run = prepare_sim(
+        traj_dir, strategy, SimErrors(seed=int(robot_seed)), settings.noise_seed, [hole.hole_id],
+        settings=_strategy_settings(settings), iterations=settings.iterations, force_limit_n=settings.force_limit_n,
+        peg=settings.peg,
+    )  # fmt: skip
+    episodes = simulate(run)
     rows = []
-    for k, r in enumerate(results):
-        doc = docs[k] if k < len(docs) else {}
+    for ep in episodes:
+        r = summary_row(ep)
         rows.append({
             **base,
-            "iteration": int(r.get("iteration", doc.get("iteration", k + 1))),
+            "iteration": int(r["iteration"]),
             "success": bool(r["success"]),
             "depth_mm": float(r["depth_mm"]),
             "peak_force_n": float(r["peak_force_n"]),
             # robot time of the episode (ticks × dt); wall time would differ from run to run
-            "duration_s": float(r["duration_s"] if "duration_s" in r else doc.get("sim_time_s", 0.0)),
+            "duration_s": float(r["duration_s"]),
             "reason": str(r["reason"]),
             "lateral_mm": float(r["lateral_mm"]),
         })  # fmt: skip
-    detail = "; ".join(str(d.get("detail", "")) for d in docs)
-    return {"rows": rows, "detail": detail}
+    return {"rows": rows, "detail": "; ".join(ep.record.verdict.detail for ep in episodes)}

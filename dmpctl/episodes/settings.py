@@ -1,0 +1,41 @@
+"""The strategies' settings from execute's options: one function, so an option means the same on every cell."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from dmpctl.pegs import DEFAULT_PEG
+
+#: Attempts per hole of an iterative strategy (ILC) unless told.
+DEFAULT_ITERATIONS = 5
+
+
+def strategy_settings(
+    peg: str = DEFAULT_PEG,
+    *,
+    search_pattern: str = "spiral",
+    search_radius_mm: float | None = None,
+    insert_depth_mm: float | None = None,
+    phase_stop: bool = False,
+    force_reference: str = "learned",
+    rotational: bool = False,
+) -> dict[str, Any]:
+    """Per-strategy settings (:func:`dmpctl.control.strategies.make`) from ``execute``'s options.
+
+    ``insert_depth_mm``: how far below the rim the trajectories end, the search's surface for contact
+    detection (None: the search detects contact without it, as ``sweep`` runs it); ``phase_stop``,
+    ``force_reference``, ``rotational``: the hybrid controller's, and so also of the search and alignment
+    that run under it.
+    """
+    from dmpctl.control.admittance import default_rotational_gains
+    from dmpctl.control.strategies.align import AlignSettings
+    from dmpctl.control.strategies.hybrid import HybridSettings
+    from dmpctl.control.strategies.search import SearchSettings
+
+    depth = {} if insert_depth_mm is None else {"depth_m": insert_depth_mm / 1000.0}
+    search = SearchSettings.for_peg(peg, pattern=search_pattern, **depth)
+    if search_radius_mm is not None:
+        search = search.with_(radius_m=search_radius_mm / 1000.0)
+    rot = default_rotational_gains() if rotational else None
+    hybrid = HybridSettings(phase_stop=phase_stop, force_reference=force_reference, rotational=rot)
+    return {"hybrid": hybrid, "search": search, "align": AlignSettings.for_peg(peg, search)}

@@ -1,0 +1,150 @@
+"""The simulated cell: the MuJoCo UR5 reset for every episode, faults injected on request, and each end
+judged against the true hole, which only the simulation knows.
+
+Success (from contact physics only: the sim's truths at the end of the episode, judged against the true hole
+by :func:`dmpctl.sim.insertion.judge`, never against a planned depth):
+
+* inside the hole: the tip within 0.95 mm of the true hole's axis (the 0.9 mm radial clearance, plus 0.05 mm
+  for the 24-sided polygon of the simulated hole); for the square peg within 0.62 mm (a corner of its
+  bore: √2 × the 0.4 mm clearance per side, :mod:`dmpctl.pegs`);
+* engaged: the tip at least 11 mm below the true rim — past the 1 mm chamfer by one peg diameter (10 mm);
+  a peg held up on the surface or the chamfer ends within 1 mm of the rim. Whether it also rests on the
+  bottom of the blind hole (30 mm, where the teacher seated it) is recorded as ``seated``;
+* the run completed: no protective stop of the robot and no stop by the loop's safety checks.
+
+Faults (:class:`Injection`): a fault of :data:`dmpctl.drivers.sim.FAULTS` at a chosen time of the chosen
+holes' episodes; the loop stops the robot, the episode's log up to the fault is kept with the fault as its
+reason, and the next episode starts from a reset cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from dmpctl.control.loop import DEFAULT_FREEZE_SAMPLES, ExecutionLog, Safety
+from dmpctl.episodes.layer import Job, SimTruth, Verdict, classify, describe
+from dmpctl.pegs import DEFAULT_PEG
+from dmpctl.sim import insertion
+from dmpctl.sim.errors import SimErrors
+
+#: Force limit of the loop's guard in the simulation [N] (see dmpctl.control.loop).
+SIM_FORCE_LIMIT_N = 60.0
+
+
+class Injection(NamedTuple):
+    """A fault to inject: ``kind`` (:data:`dmpctl.drivers.sim.FAULTS`) at ``at_s`` seconds of every episode of
+    the holes ``holes`` (None: every hole)."""
+
+    kind: str
+    at_s: float
+    holes: tuple[int, ...] | None = None
+
+    def applies(self, hole_id: int) -> bool:
+        return self.holes is None or hole_id in self.holes
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The simulation's truth about one episode's hole, given to the log and to the judge explicitly.
+
+    ``rim``: true rim centre of the hole [m], base frame (the hole's axis is vertical through it);
+    ``tip``: the true peg tip now [m]. What counts as inserted is :mod:`dmpctl.sim.insertion`'s.
+    """
+
+    rim: np.ndarray
+    tip: Callable[[], np.ndarray]
+
+    def observe(self, state: object = None) -> tuple[float, float, float]:
+        """(tip depth below the rim, tip − axis in x, in y) [m]: the executor's per-tick ``observe`` (the
+        robot's reported state is not needed: the truth is the simulation's)."""
+        p = self.tip()
+        return float(self.rim[2] - p[2]), float(p[0] - self.rim[0]), float(p[1] - self.rim[1])
+
+    def depth_and_lateral(self) -> tuple[float, float]:
+        """(depth below the rim, distance from the axis) of the tip now [m]."""
+        d, dx, dy = self.observe()
+        return d, float(np.hypot(dx, dy))
+
+
+class SimCell:
+    """One simulated UR5 with its block (:class:`dmpctl.drivers.sim.SimDriver`) as a :class:`~.layer.Cell`.
+
+    ``errors``: the robot's error sources; ``seed``: the sensor noise (the same stream at every reset, so an
+    episode does not depend on which worker ran it or when); ``peg``: the cell's peg and hole.
+    """
+
+    def __init__(
+        self,
+        errors: SimErrors,
+        seed: int = 0,
+        peg: str = DEFAULT_PEG,
+        force_limit_n: float = SIM_FORCE_LIMIT_N,
+        inject: Sequence[Injection] = (),
+    ) -> None:
+        from dmpctl.drivers.sim import SimDriver
+        from dmpctl.robot.model import RobotModel
+
+        self._driver = SimDriver(errors, seed=seed, peg=peg)
+        self.robot = RobotModel.load()
+        # the freeze detector relies on a live sensor's noise: an ideal, noise-free simulated sensor repeats itself
+        freeze = DEFAULT_FREEZE_SAMPLES if errors.force_noise_n > 0 else 0
+        self.safety = Safety(force_limit_n=float(force_limit_n), freeze_samples=freeze)
+        self.peg = peg
+        self.inject = tuple(inject)
+        self._truth: GroundTruth | None = None
+        self._injection: Injection | None = None
+
+    @property
+    def driver(self) -> Any:
+        return self._driver
+
+    def start(self, job: Job, iteration: int) -> None:
+        """Reset the arm to the plan's start and the block to the job's true hole; arm the job's fault."""
+        drv = self._driver
+        drv.reset(job.plan.trajectory.q[0], np.asarray(job.rim_nominal), np.deg2rad(job.yaw_deg))
+        self._injection = next((i for i in self.inject if i.applies(job.hole_id)), None)
+        if self._injection is not None:
+            drv.inject(self._injection.kind, self._injection.at_s)
+        self._truth = GroundTruth(drv.hole_rim_true(), drv.peg_tip_true)
+
+    def observe(self, state: object = None) -> tuple[float, float, float]:
+        assert self._truth is not None, "observe before start"
+        return self._truth.observe(state)
+
+    def judge(self, log: ExecutionLog) -> Verdict:
+        """The true-hole criterion on the tip where the episode left it (module docstring)."""
+        assert self._truth is not None, "judge before start"
+        depth, lateral = self._truth.depth_and_lateral()
+        success, reason = classify(log, depth, lateral, self.peg)
+        detail = describe(reason, log, depth, lateral, self.peg)
+        return self._verdict(success, reason, detail, depth, lateral, len(log.t))
+
+    def refuse(self, job: Job, detail: str) -> Verdict:
+        """Nothing ran: the tip where the reset put it, relative to the job's true hole."""
+        self.start(job, 1)
+        assert self._truth is not None
+        depth, lateral = self._truth.depth_and_lateral()
+        return self._verdict(False, "refused", detail, depth, lateral, 0)
+
+    def finish(self, log: ExecutionLog) -> None:
+        """Nothing to do: the next episode starts from a reset."""
+
+    def _verdict(
+        self, success: bool, reason: str, detail: str, depth: float, lateral: float, ticks: int
+    ) -> Verdict:
+        assert self._truth is not None
+        drv, inj = self._driver, self._injection
+        truth = SimTruth(
+            peg=self.peg,
+            seated=bool(success and insertion.seated(depth, lateral, self.peg)),
+            true_hole_rim=tuple(float(v) for v in self._truth.rim),
+            true_hole_yaw_deg=float(np.degrees(drv.hole_yaw_true())),
+            sim_time_s=float(ticks * drv.dt),
+            injected=None if inj is None else {"kind": inj.kind, "at_s": inj.at_s},
+        )  # fmt: skip
+        return Verdict(bool(success), reason, detail, float(depth), float(lateral),
+                       insertion.criteria(self.peg), truth)  # fmt: skip
