@@ -91,31 +91,28 @@ def measurements(run_dirs: Sequence[str | Path]) -> list[Measurement]:
     """The correction profile of every hole whose last search/ILC episode in ``run_dirs`` succeeded."""
     from dmpctl.control.loop import PHASE_INSERT, PHASE_SEARCH
     from dmpctl.control.strategies.ilc import IlcSettings, anticipate, fade_in, q_filter
-    from dmpctl.stages.evaluate import find_logs, read_episode, read_log_csv
+    from dmpctl.io.execlog import ExecLog, find_execlogs, read_execlog
 
-    last: dict[tuple[str, int], dict[str, Any]] = {}
-    for path in find_logs(run_dirs):
-        doc = read_episode(path)
-        if doc["strategy"] not in MEASURING:
+    last: dict[tuple[str, int], ExecLog] = {}
+    for path in find_execlogs(run_dirs):
+        log = read_execlog(path)
+        if log.strategy not in MEASURING:
             continue
-        key = (doc["strategy"], int(doc["hole"]["hole_id"]))
-        if key not in last or doc["iteration"] > last[key]["iteration"]:
-            last[key] = doc
+        key = (log.strategy, log.hole.hole_id)
+        if key not in last or log.iteration > last[key].iteration:
+            last[key] = log
     settings = IlcSettings()
     out: dict[int, Measurement] = {}
-    for (_strategy, hole), doc in sorted(last.items(), key=lambda kv: (kv[0][1], kv[0][0] != "ilc")):
-        if (
-            not doc["success"] or doc["log_file"] is None or hole in out
-        ):  # ILC's last attempt first, then search
+    for (_strategy, hole), log in sorted(last.items(), key=lambda kv: (kv[0][1], kv[0][0] != "ilc")):
+        if not log.success or log.tick_log is None or hole in out:  # ILC's last attempt first, then search
             continue
-        h = doc["hole"]
-        xy = np.array([float(h["x"]), float(h["y"])])
-        learned = ((doc.get("strategy_result") or {}).get("learning") or {}).get("c_profile")
+        xy = np.array([log.hole.x, log.hole.y])
+        learned = (log.strategy_result.get("learning") or {}).get("c_profile")
         if learned is not None:  # ILC: its own learned term (shaped like below, and averaged over attempts)
             t_l, c_l = np.asarray(learned["t"], dtype=float), np.asarray(learned["c_m"], dtype=float)
-            out[hole] = Measurement(hole, xy, t_l, c_l, doc["_path"])
+            out[hole] = Measurement(hole, xy, t_l, c_l, str(log.path))
             continue
-        df = read_log_csv(Path(doc["_path"]).parent / doc["log_file"])
+        df = log.ticks()
         phase, s = df["phase"].to_numpy(), df["s"].to_numpy()
         offset = df[["offset_x", "offset_y", "offset_z"]].to_numpy()
         moving = phase > 0
@@ -128,13 +125,13 @@ def measurements(run_dirs: Sequence[str | Path]) -> list[Measurement]:
         dx = _on(t, s[moving][idx], offset[moving][idx])
         s_contact = float(s[phase == PHASE_SEARCH][0]) if (phase == PHASE_SEARCH).any() else None
         s_entry = float(s[phase == PHASE_INSERT][0]) if (phase == PHASE_INSERT).any() else None
-        push = (doc.get("strategy_result") or {}).get("entry_push_xy_m")
+        push = log.strategy_result.get("entry_push_xy_m")
         e = anticipate(t, dx, dx, s_contact, s_entry, settings, None if push is None else np.asarray(push))
         e[:, [k for k in range(3) if k not in settings.axes]] = 0.0  # what ILC learns: lateral (see there)
         c = fade_in(
             t, q_filter(e, dt, settings.q_cutoff_hz, settings.q_order), min(settings.fade_s, 0.25 * t[-1])
         )
-        out[hole] = Measurement(hole, xy, t, c, doc["_path"])
+        out[hole] = Measurement(hole, xy, t, c, str(log.path))
     return list(out.values())
 
 

@@ -1,7 +1,7 @@
 """Evaluate stage: success per hole and per distance for every strategy (thesis ch. 4, Fig. 4.8–4.10).
 
 Reads the execution logs of one or more ``execute`` output directories (``<run>/<strategy>/hole_<id>.json``
-with the tick log CSV beside it), checks every file against its schema, and writes:
+with the tick log CSV beside it, :mod:`dmpctl.io.execlog`), checks every file against its schema, and writes:
 
 * ``results.csv``: one row per hole × strategy (``schemas/results.schema.json``);
 * ``summary.json``: success ratio per radius and strategy and overall, failure reasons
@@ -28,14 +28,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from dmpctl.errors import DataError
 from dmpctl.io.atomic import atomic_write_text
+from dmpctl.io.execlog import ExecLog, find_execlogs, read_execlog
 from dmpctl.io.files import sha256_file
 from dmpctl.io.provenance import make_provenance
 from dmpctl.io.runplan import read_run_plan
-from dmpctl.io.schema import load_schema, read_json, validate_document
+from dmpctl.io.schema import read_json, validate_document
 from dmpctl.report.rates import SUMMARY_COLUMNS, csv_text, rate_table
 from dmpctl.stats import CONFIDENCE
 
@@ -59,95 +59,57 @@ Progress = Any
 
 
 # --------------------------------------------------------------------------------------------- reading
-def completeness(run_dirs: Sequence[str | Path], docs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def completeness(run_dirs: Sequence[str | Path], logs: Sequence[ExecLog]) -> dict[str, Any]:
     """Planned and found episodes of the runs that have a ``plan.json``; the first few missing ones."""
     planned, missing = 0, []
     for run in map(Path, run_dirs):
         plan = read_run_plan(run)
         if plan is None:
             continue
-        found = {
-            (d["strategy"], int(d["hole"]["hole_id"])) for d in docs if Path(d["_path"]).parent.parent == run
-        }
+        found = {(g.strategy, g.hole.hole_id) for g in logs if g.path.parent.parent == run}
         planned += len(plan)
         missing += [{"run": str(run), "strategy": s, "hole_id": h} for s, h in plan if (s, h) not in found]
     return {"planned": planned, "found": planned - len(missing), "complete": not missing, "missing": missing}
 
 
-def find_logs(run_dirs: Sequence[str | Path]) -> list[Path]:
-    """Every ``<run>/<strategy>/hole_<id>.json`` of the run directories (DataError if a run has none)."""
-    found: list[Path] = []
-    for run in map(Path, run_dirs):
-        if not run.is_dir():
-            raise DataError(run, "not a directory (expected an execute output directory)")
-        logs = sorted(run.glob("*/hole_*.json"))
-        if not logs:
-            raise DataError(run, "no execution logs found (expected <strategy>/hole_<id>.json)")
-        found += logs
-    return found
+def read_logs(run_dirs: Sequence[str | Path], progress: Progress | None = None) -> list[ExecLog]:
+    """Every execution log of the runs, each checked (DataError naming the file), and each hole, strategy and
+    iteration once: the same episode in two runs is refused."""
+    paths = find_execlogs(run_dirs)
+    task = progress.add_task("evaluate", total=len(paths)) if progress is not None else None
+    logs: list[ExecLog] = []
+    seen: dict[tuple[str, int, int], str] = {}
+    for p in paths:
+        log = read_execlog(p)
+        key = (log.strategy, log.hole.hole_id, log.iteration)
+        if key in seen:
+            raise DataError(
+                p,
+                f"hole {key[1]} ({key[0]}, iteration {key[2]}) is also in {seen[key]}: evaluate each run once",
+            )
+        seen[key] = str(p)
+        logs.append(log)
+        if progress is not None:
+            progress.advance(task)
+    return logs
 
 
-def read_log_csv(path: Path) -> pd.DataFrame:
-    """A tick log CSV, checked against the column list of ``schemas/execlog.schema.json``."""
-    rules = load_schema("execlog")["x-dmpctl"]
-    try:
-        df = pd.read_csv(path)
-    except FileNotFoundError:
-        raise DataError(path, "tick log listed in the execution log is missing") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"malformed CSV: {str(exc).splitlines()[0]}") from None
-    cols = list(rules["log_columns"])
-    missing = [c for c in cols if c not in df.columns]
-    if missing:
-        raise DataError(
-            path, f"missing column(s): {', '.join(missing[:4])}{' …' if len(missing) > 4 else ''}"
-        )
-    if len(df) < rules.get("log_min_rows", 1):
-        raise DataError(path, "tick log has no rows")
-    for col in cols:
-        values = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
-        bad = ~np.isfinite(values)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise DataError(path, f"not a finite number: {df[col].iloc[i]!r}", row=i + 2, column=col)
-        df[col] = values
-    t = df[rules.get("log_strictly_increasing", "t")].to_numpy()
-    step = np.diff(t)
-    if (step <= 0).any():
-        i = int(np.argmax(step <= 0)) + 1
-        raise DataError(
-            path, f"time not strictly increasing ({t[i - 1]:g} then {t[i]:g})", row=i + 2, column="t"
-        )
-    return df
-
-
-def read_episode(path: Path) -> dict[str, Any]:
-    """One execution log JSON, validated, with its consistency checked; the CSV is checked too."""
-    doc = read_json(path, "execlog")
-    if doc["success"] != (doc["reason"] == "success"):
-        raise DataError(path, f"success is {doc['success']} but reason is {doc['reason']!r}")
-    if doc["log_file"] is not None:
-        read_log_csv(path.parent / doc["log_file"])
-    doc["_path"] = str(path)
-    return doc
-
-
-def _row(doc: dict[str, Any]) -> dict[str, Any]:
-    h = doc["hole"]
+def _row(log: ExecLog) -> dict[str, Any]:
+    h = log.hole
     return {
-        "hole_id": int(h["hole_id"]),
-        "radius_mm": float(h["radius_mm"]),
-        "angle_deg": float(h["angle_deg"]),
-        "strategy": doc["strategy"],
-        "success": bool(doc["success"]),
-        "depth_mm": 1000.0 * float(doc["final_depth_m"]),
-        "peak_force_n": float(doc["peak_force_n"]),
-        "reason": doc["reason"],
-        "lateral_mm": 1000.0 * float(doc["final_lateral_m"]),
-        "iteration": int(doc["iteration"]),
-        "duration_s": float(doc["duration_s"]),
-        "peg": str(doc.get("peg", "round")),  # logs from before the square peg: the round one
-        "yaw_deg": float(h.get("yaw_deg", 0.0)),
+        "hole_id": h.hole_id,
+        "radius_mm": h.radius_mm,
+        "angle_deg": h.angle_deg,
+        "strategy": log.strategy,
+        "success": log.success,
+        "depth_mm": 1000.0 * log.final_depth_m,
+        "peak_force_n": log.peak_force_n,
+        "reason": log.reason,
+        "lateral_mm": 1000.0 * log.final_lateral_m,
+        "iteration": log.iteration,
+        "duration_s": log.duration_s,
+        "peg": log.peg,  # logs from before the square peg: the round one
+        "yaw_deg": h.yaw_deg,
     }
 
 
@@ -170,7 +132,7 @@ def _spread(values: Sequence[float]) -> dict[str, float]:
     }
 
 
-def durations(rows: Sequence[dict[str, Any]], docs: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+def durations(rows: Sequence[dict[str, Any]], logs: Sequence[ExecLog]) -> dict[str, dict[str, Any]]:
     """Per strategy: the episode time [s] of its final attempts (median, p90, max), and for a searching strategy
     the search time from contact to the hole (``search_s``) of the episodes that searched and found it."""
     out: dict[str, dict[str, Any]] = {}
@@ -179,21 +141,21 @@ def durations(rows: Sequence[dict[str, Any]], docs: Sequence[dict[str, Any]]) ->
             r["duration_s"] for r in final_attempts(rows) if r["strategy"] == strategy and r["duration_s"] > 0
         ]
         entry: dict[str, Any] = {"episode_s": _spread(mine) if mine else None}
-        found = [d["strategy_result"]["search_s"] for d in docs if d["strategy"] == strategy
-                 and (d.get("strategy_result") or {}).get("search_s") is not None]  # fmt: skip
+        found = [g.strategy_result["search_s"] for g in logs if g.strategy == strategy
+                 and g.strategy_result.get("search_s") is not None]  # fmt: skip
         if found:
             entry["search_s"] = _spread(found)
         out[strategy] = entry
     return out
 
 
-def with_learning(rows: Sequence[dict[str, Any]], docs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def with_learning(rows: Sequence[dict[str, Any]], logs: Sequence[ExecLog]) -> list[dict[str, Any]]:
     """The rows with ``error_mm``: what an iterative strategy measured it still had to correct (ILC's ‖e_j‖)."""
     err = {}
-    for d in docs:
-        learning = (d.get("strategy_result") or {}).get("learning") or {}
+    for g in logs:
+        learning = g.strategy_result.get("learning") or {}
         if learning.get("error_mm") is not None:
-            err[(d["strategy"], int(d["hole"]["hole_id"]), int(d["iteration"]))] = float(learning["error_mm"])
+            err[(g.strategy, g.hole.hole_id, g.iteration)] = float(learning["error_mm"])
     return [{**r, "error_mm": err.get((r["strategy"], r["hole_id"], r["iteration"]))} for r in rows]
 
 
@@ -259,13 +221,13 @@ def _results_csv(rows: Sequence[dict[str, Any]]) -> str:
 
 
 # --------------------------------------------------------------------------------------------- traces
-def _pick_traces(docs: Sequence[dict[str, Any]]) -> list[int]:
+def _pick_traces(logs: Sequence[ExecLog]) -> list[int]:
     """Hole ids worth showing: where the strategies disagree first, then the nearest and farthest holes."""
-    by_hole: dict[int, dict[str, dict[str, Any]]] = {}
-    for d in docs:
-        by_hole.setdefault(int(d["hole"]["hole_id"]), {})[d["strategy"]] = d
-    holes = sorted(by_hole, key=lambda h: (float(next(iter(by_hole[h].values()))["hole"]["radius_mm"]), h))
-    differ = [h for h in holes if len({v["success"] for v in by_hole[h].values()}) > 1]
+    by_hole: dict[int, dict[str, ExecLog]] = {}
+    for g in logs:
+        by_hole.setdefault(g.hole.hole_id, {})[g.strategy] = g
+    holes = sorted(by_hole, key=lambda h: (next(iter(by_hole[h].values())).hole.radius_mm, h))
+    differ = [h for h in holes if len({v.success for v in by_hole[h].values()}) > 1]
     picks: list[int] = []
     for h in [*differ[:2], holes[0], holes[-1], *differ[2:], *holes]:
         if h not in picks:
@@ -295,23 +257,8 @@ def evaluate(
     ``allow_incomplete``) a run missing episodes of its plan.
     """
     out_dir = Path(out_dir)
-    paths = find_logs(run_dirs)
-    task = progress.add_task("evaluate", total=len(paths)) if progress is not None else None
-    docs: list[dict[str, Any]] = []
-    seen: dict[tuple[str, int, int], str] = {}
-    for p in paths:
-        doc = read_episode(p)
-        key = (doc["strategy"], int(doc["hole"]["hole_id"]), int(doc["iteration"]))
-        if key in seen:
-            raise DataError(
-                p,
-                f"hole {key[1]} ({key[0]}, iteration {key[2]}) is also in {seen[key]}: evaluate each run once",
-            )
-        seen[key] = str(p)
-        docs.append(doc)
-        if progress is not None:
-            progress.advance(task)
-    plan = completeness(run_dirs, docs)
+    logs = read_logs(run_dirs, progress)
+    plan = completeness(run_dirs, logs)
     if not plan["complete"] and not allow_incomplete:
         first = plan["missing"][0]
         raise DataError(
@@ -321,10 +268,8 @@ def evaluate(
             "finish the run, or pass --allow-incomplete to report what ran",
         )
     order = _strategy_order()
-    docs.sort(
-        key=lambda d: (order.get(d["strategy"], 99), d["strategy"], int(d["hole"]["hole_id"]), d["iteration"])
-    )
-    rows = [_row(d) for d in docs]
+    logs.sort(key=lambda g: (order.get(g.strategy, 99), g.strategy, g.hole.hole_id, g.iteration))
+    rows = [_row(g) for g in logs]
     per_radius, overall = ratios(rows)
     strategies = sorted({r["strategy"] for r in rows}, key=lambda s: (order.get(s, 99), s))
     reasons: dict[str, dict[str, int]] = {}
@@ -332,6 +277,52 @@ def evaluate(
         reasons.setdefault(r["strategy"], {}).setdefault(r["reason"], 0)
         reasons[r["strategy"]][r["reason"]] += 1
 
+    not_run, provenance = _inputs(run_dirs, manifest, model)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / "results.csv", _results_csv(rows))
+    figures: list[str] = []
+    rates = rate_table(final_attempts(rows), strategies)  # iterative strategies: their last attempt
+    if plots:
+        figures = _figures(out_dir, logs, rows, rates, strategies, not_run)
+    summary = {
+        "format": "dmpctl.summary",
+        "version": 1,
+        "strategies": strategies,
+        "episodes": len(rows),
+        "per_radius": per_radius,
+        "overall": overall,
+        "reasons": reasons,
+        "rates": rates,
+        "confidence": CONFIDENCE,
+        "plan": {k: plan[k] for k in ("planned", "found", "complete")},
+        "criteria": logs[0].criteria if logs else {},
+        "not_executed": not_run,
+        "durations": durations(rows, logs),
+        "convergence": convergence(with_learning(rows, logs)),
+        "results": str(out_dir / "results.csv"),
+        "figures": figures,
+        "provenance": provenance,
+    }
+    validate_document(summary, "summary", out_dir / "summary.json")
+    atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(out_dir / "summary.csv", csv_text(summary["rates"], SUMMARY_COLUMNS))
+    if plots:
+        from dmpctl.report.html import evaluate_report
+
+        summary["report"] = str(evaluate_report(out_dir, summary, [g.doc for g in logs]))
+    from dmpctl.report.align_figures import phase_table
+
+    phases = phase_table([g.doc for g in logs])
+    if phases:  # time and peak torque per phase of the align episodes (printed, not part of summary.json)
+        summary["align_phases"] = phases
+    summary["table"] = _table(per_radius, strategies)
+    return summary
+
+
+def _inputs(
+    run_dirs: Sequence[str | Path], manifest: str | Path | None, model: str | Path | None
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The holes the manifest says were never executed, and the provenance of the report's inputs."""
     not_run: list[dict[str, Any]] = []
     provenance = make_provenance(command=False, runs=[str(Path(d)) for d in run_dirs])
     if manifest is not None:
@@ -345,44 +336,12 @@ def evaluate(
     if model is not None:
         provenance["model"] = {"path": str(model), "sha256": sha256_file(Path(model))}
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out_dir / "results.csv", _results_csv(rows))
-    figures: list[str] = []
-    rates = rate_table(final_attempts(rows), strategies)  # iterative strategies: their last attempt
-    if plots:
-        figures = _figures(out_dir, docs, rows, rates, strategies, not_run)
-    summary = {
-        "format": "dmpctl.summary",
-        "version": 1,
-        "strategies": strategies,
-        "episodes": len(rows),
-        "per_radius": per_radius,
-        "overall": overall,
-        "reasons": reasons,
-        "rates": rates,
-        "confidence": CONFIDENCE,
-        "plan": {k: plan[k] for k in ("planned", "found", "complete")},
-        "criteria": docs[0]["criteria"] if docs else {},
-        "not_executed": not_run,
-        "durations": durations(rows, docs),
-        "convergence": convergence(with_learning(rows, docs)),
-        "results": str(out_dir / "results.csv"),
-        "figures": figures,
-        "provenance": provenance,
-    }
-    validate_document(summary, "summary", out_dir / "summary.json")
-    atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=1) + "\n")
-    atomic_write_text(out_dir / "summary.csv", csv_text(summary["rates"], SUMMARY_COLUMNS))
-    if plots:
-        from dmpctl.report.html import evaluate_report
+    return not_run, provenance
 
-        summary["report"] = str(evaluate_report(out_dir, summary, docs))
-    from dmpctl.report.align_figures import phase_table
 
-    phases = phase_table(docs)
-    if phases:  # time and peak torque per phase of the align episodes (printed, not part of summary.json)
-        summary["align_phases"] = phases
-    summary["table"] = {
+def _table(per_radius: Sequence[dict[str, Any]], strategies: Sequence[str]) -> dict[str, Any]:
+    """successes/n per radius (rows) and strategy (columns), for the console."""
+    return {
         "columns": ["radius_mm", *strategies],
         "rows": [
             [rad, *[next((f"{r['successes']}/{r['n']}" for r in per_radius
@@ -390,12 +349,11 @@ def evaluate(
             for rad in sorted({r["radius_mm"] for r in per_radius})
         ],
     }  # fmt: skip
-    return summary
 
 
 def _figures(
     out_dir: Path,
-    docs: Sequence[dict[str, Any]],
+    logs: Sequence[ExecLog],
     rows: Sequence[dict[str, Any]],
     rates: Sequence[dict[str, Any]],
     strategies: Sequence[str],
@@ -418,58 +376,57 @@ def _figures(
     if any(r["yaw_deg"] != 0.0 for r in rows):  # holes turned about the vertical
         figures.append(str(plot_success_vs_yaw(out_dir / "success_vs_yaw.png", final_attempts(rows))))
     episodes = []
-    for hole in _pick_traces(docs):
-        for d in docs:
-            if int(d["hole"]["hole_id"]) != hole or d["log_file"] is None:
+    for hole in _pick_traces(logs):
+        for g in logs:
+            if g.hole.hole_id != hole or g.tick_log is None:
                 continue
-            df = read_log_csv(Path(d["_path"]).parent / d["log_file"])
+            df = g.ticks()
             episodes.append({
-                "strategy": d["strategy"],
-                "label": f"hole {hole} ({float(d['hole']['radius_mm']):g} mm)",
+                "strategy": g.strategy,
+                "label": f"hole {hole} ({g.hole.radius_mm:g} mm)",
                 "t": df["t"].to_numpy(),
                 "force": np.linalg.norm(df[["fx", "fy", "fz"]].to_numpy(), axis=1),
                 "depth": 1000.0 * df["depth_m"].to_numpy(),
-                "success": bool(d["success"]),
-                "reason": d["reason"],
+                "success": g.success,
+                "reason": g.reason,
             })  # fmt: skip
     if episodes:
-        depth = docs[0]["criteria"].get("demonstrated_depth_m")
+        depth = logs[0].criteria.get("demonstrated_depth_m")
         figures.append(
             str(plot_traces(out_dir / "traces.png", episodes, None if depth is None else 1000 * depth))
         )
-    searches = _search_episodes(docs)
+    searches = _search_episodes(logs)
     if searches:
         figures.append(str(plot_search_paths(out_dir / "search_paths.png", searches)))
-    learning_rows = with_learning(rows, docs)
+    learning_rows = with_learning(rows, logs)
     conv = convergence(learning_rows)
     if conv:
         per_hole = [r for r in learning_rows if r["strategy"] in conv]
         figures.append(str(plot_convergence(out_dir / "ilc_convergence.png", conv, per_hole)))
-    figures += _align_figures(out_dir, docs)
-    figures += _learning_figures(out_dir, docs)
-    if any(d.get("settings", {}).get("driver") == "sim" for d in docs):
+    figures += _align_figures(out_dir, logs)
+    figures += _learning_figures(out_dir, logs)
+    if any(g.driver == "sim" for g in logs):
         figures += _scene_figure(out_dir)
     return figures
 
 
-def _align_figures(out_dir: Path, docs: Sequence[dict[str, Any]]) -> list[str]:
+def _align_figures(out_dir: Path, logs: Sequence[ExecLog]) -> list[str]:
     """The phases of a few align episodes (the square-peg procedure), when the runs have any."""
     from dmpctl.report.align_figures import pick_episodes, plot_align_phases
 
-    picks = pick_episodes(docs)
+    by_doc = {id(g.doc): g for g in logs}
+    picks = [by_doc[id(d)] for d in pick_episodes([g.doc for g in logs])]
     if not picks:
         return []
     from dmpctl.control.loop import PHASES
     from dmpctl.robot.model import RobotModel
 
     episodes = []
-    for d in picks:
-        r = d["strategy_result"]
-        h = d["hole"]
-        title = (f"hole {h['hole_id']} ({float(h['radius_mm']):g} mm, yaw {float(h.get('yaw_deg', 0.0)):+.1f}°): "
-                 f"{'inserted' if d['success'] else d['reason']}, turned {float(r.get('turned_deg') or 0.0):.1f}°")  # fmt: skip
-        df = read_log_csv(Path(d["_path"]).parent / d["log_file"])
-        episodes.append({"df": df, "phases": PHASES, "title": title})
+    for g in picks:
+        r, h = g.strategy_result, g.hole
+        title = (f"hole {h.hole_id} ({h.radius_mm:g} mm, yaw {h.yaw_deg:+.1f}°): "
+                 f"{'inserted' if g.success else g.reason}, turned {float(r.get('turned_deg') or 0.0):.1f}°")  # fmt: skip
+        episodes.append({"df": g.ticks(), "phases": PHASES, "title": title})
     return [str(plot_align_phases(out_dir / "align_phases.png", episodes, RobotModel.load()))]
 
 
@@ -477,22 +434,21 @@ def _align_figures(out_dir: Path, docs: Sequence[dict[str, Any]]) -> list[str]:
 SEARCH_PATHS_SHOWN = 6
 
 
-def _search_episodes(docs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def _search_episodes(logs: Sequence[ExecLog]) -> list[dict[str, Any]]:
     """The searches worth drawing (longest first) with their tip paths, and every search time."""
-    searched = [d for d in docs if (d.get("strategy_result") or {}).get("contact_t_s") is not None
-                and d["log_file"] is not None and d["iteration"] == 1]  # fmt: skip
+    searched = [g for g in logs if g.strategy_result.get("contact_t_s") is not None
+                and g.tick_log is not None and g.iteration == 1]  # fmt: skip
     if not searched:
         return []
-    searched.sort(key=lambda d: -float(d["strategy_result"].get("path_m") or 0.0))
+    searched.sort(key=lambda g: -float(g.strategy_result.get("path_m") or 0.0))
     out = []
-    for d in searched:
+    for g in searched:
         item = {
-            "strategy": d["strategy"], "hole_id": int(d["hole"]["hole_id"]),
-            "radius_mm": float(d["hole"]["radius_mm"]), "success": bool(d["success"]), "reason": d["reason"],
-            "search_s": d["strategy_result"].get("search_s"),
+            "strategy": g.strategy, "hole_id": g.hole.hole_id, "radius_mm": g.hole.radius_mm,
+            "success": g.success, "reason": g.reason, "search_s": g.strategy_result.get("search_s"),
         }  # fmt: skip
         if len(out) < SEARCH_PATHS_SHOWN:
-            df = read_log_csv(Path(d["_path"]).parent / d["log_file"])
+            df = g.ticks()
             keep = df["phase"].to_numpy() >= 3  # search and after
             item["x_mm"] = 1000.0 * df["hole_dx_m"].to_numpy()[keep]
             item["y_mm"] = 1000.0 * df["hole_dy_m"].to_numpy()[keep]
@@ -501,14 +457,14 @@ def _search_episodes(docs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _learning_figures(out_dir: Path, docs: Sequence[dict[str, Any]]) -> list[str]:
+def _learning_figures(out_dir: Path, logs: Sequence[ExecLog]) -> list[str]:
     """Copy the fit and generate figures of the runs' trajectories (thesis Fig. 4.1-4.7) into the report, so
     one folder holds the whole experiment."""
     import json
     import shutil
 
     made = []
-    traj_dirs = {Path(d["trajectory"]).parent for d in docs if d.get("trajectory")}
+    traj_dirs = {Path(g.trajectory).parent for g in logs if g.trajectory}
     for traj_dir in sorted(traj_dirs):
         sources = sorted(traj_dir.glob("*.png"))
         manifest = traj_dir / "manifest.json"
