@@ -139,7 +139,11 @@ def rollout_with_feedback(
     end_main = len(rows) - 1
     settled_at: int | None = None
     if settle:
-        tol, vtol = tolerances(model.settle_tol, fm.settle_rel, state.y0, state.g, fm.omega_n, tau)
+        # the pull to the robot moves the DOFs as one vector; the slowdown alone moves none off its path
+        coupled = alpha_py > 0
+        tol, vtol = tolerances(
+            model.settle_tol, fm.settle_rel, state.y0, state.g, fm.omega_n, tau, coupled=coupled
+        )
 
         def first(k0: int) -> int | None:
             e = np.array([r[1] for r in rows[k0:]]) - current[0].g

@@ -102,9 +102,11 @@ def _n_tail(fm: Formulation, tau: float, dt: float) -> int:
     return int(math.ceil(fm.settle_max_tail * tau / dt))
 
 
-def _criterion(model: DMPModel, y0: np.ndarray, g: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+def _criterion(
+    model: DMPModel, y0: np.ndarray, g: np.ndarray, tau: float, coupled: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     fm = model.formulation
-    return tolerances(model.settle_tol, fm.settle_rel, y0, g, fm.omega_n, tau)
+    return tolerances(model.settle_tol, fm.settle_rel, y0, g, fm.omega_n, tau, coupled=coupled)
 
 
 def _not_settled(model: DMPModel, e, yd, tol, vel_tol, tau: float) -> str:
@@ -201,7 +203,8 @@ def _rollout_hooked(
             tick()
         end_main = len(ts) - 1
         if settle:
-            tol, vtol = _criterion(model, state.y0, state.g, tau)
+            # a coupling term moves the DOFs as one vector; a slowdown alone moves no DOF off its path
+            tol, vtol = _criterion(model, state.y0, state.g, tau, coupled=coupling is not None)
 
             def first(k0: int) -> int | None:
                 e = np.asarray(ys[k0:]) - current[0].g

@@ -26,7 +26,14 @@ def n_nominal_steps(tau: float, dt: float) -> int:
 
 
 def tolerances(
-    settle_tol: np.ndarray, settle_rel: float, y0: np.ndarray, g: np.ndarray, omega_n: float, tau: float
+    settle_tol: np.ndarray,
+    settle_rel: float,
+    y0: np.ndarray,
+    g: np.ndarray,
+    omega_n: float,
+    tau: float,
+    *,
+    coupled: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``|y - g|`` and ``|dy/dt|`` tolerances per DOF of one movement from ``y0`` to ``g`` of duration ``tau``.
 
@@ -35,9 +42,17 @@ def tolerances(
     and is asked to move now still has a scale to end in. Velocity: ``omega_n tol / tau``
     (``omega_n = sqrt(alpha_z beta_z)``), the speed at which the critically damped attractor closes a residual
     of size ``tol`` - slower than that, the movement has no more than its tolerance left to travel.
+
+    ``coupled``: a coupling term moves the DOFs together (obstacle avoidance turns the velocity of the 3-D
+    position, phase stopping and the pull to the robot act on the tracking error of the whole vector), so they
+    share one unit and one scale, and each ends to the largest tolerance among them. Without it, a DOF the
+    demonstrations never moved (a straight line along x: y and z constant, tolerance 0) could never end once
+    the coupling had moved it by a rounding error.
     """
     extent = np.abs(np.asarray(g, dtype=float) - np.asarray(y0, dtype=float))
     tol = np.maximum(np.asarray(settle_tol, dtype=float), settle_rel * extent)
+    if coupled and tol.size:
+        tol = np.full_like(tol, tol.max())
     return tol, omega_n * tol / tau
 
 

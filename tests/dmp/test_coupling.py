@@ -24,10 +24,10 @@ def arc_demo(T: float = 2.0):
     return t, START + mj[:, None] * (GOAL - START) + np.sin(np.pi * mj)[:, None] * np.array([0.0, 0.0, 0.02])
 
 
-def end_tol(model, y0, g):
-    """The |y - g| tolerance of a movement of this model from y0 to g."""
+def end_tol(model, y0, g, coupled=False):
+    """The |y - g| tolerance of a movement of this model from y0 to g (``coupled``: under a coupling term)."""
     fm = model.formulation
-    return tolerances(model.settle_tol, fm.settle_rel, y0, g, fm.omega_n, model.tau)[0]
+    return tolerances(model.settle_tol, fm.settle_rel, y0, g, fm.omega_n, model.tau, coupled=coupled)[0]
 
 
 @pytest.fixture(scope="module")
@@ -75,10 +75,30 @@ def test_held_robot_stops_the_phase_and_released_it_still_reaches_the_goal(model
     # After the release the phase resumes and the movement ends late by about the hold.
     assert r.t_end == pytest.approx(model.tau + (t_release - t_hold), abs=0.1)
     assert r.settled_at is not None
-    assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, START, GOAL))
+    assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, START, GOAL, coupled=alpha_py > 0))
     if alpha_py > 0:  # Ijspeert's eq. 2.16 keeps the plan near the held arm
         err = np.linalg.norm(r.y[i0:i1] - r.y_actual[i0:i1], axis=1).max()
         assert err < 0.05
+
+
+def test_phase_stop_pulled_off_a_dof_that_never_moved_still_ends():
+    """A line along x (y, z constant: tolerance 0), the robot held 2 mm off in y for a while: the pull to the
+    robot (eq. 2.16) moves y, which then ends to the scale of the vector it is coupled into (x's tolerance)."""
+    t = np.arange(201) / 100.0
+    s = t / 2.0
+    line = np.column_stack([10 * s**3 - 15 * s**4 + 6 * s**5, 0 * t, 0 * t])
+    m = dmp.fit(t, line)
+    assert m.settle_tol[1] == m.settle_tol[2] == 0.0
+
+    def robot(t: float, y: np.ndarray) -> np.ndarray:
+        return y + (np.array([0.0, 0.002, 0.0]) if 0.5 <= t < 1.0 else 0.0)
+
+    r = coupling.rollout_with_feedback(m, robot, alpha_px=1e3, deadband=1e-3, alpha_py=10.0)
+    assert np.abs(r.y[:, 1]).max() > 1e-4  # y was moved by the coupling
+    fm = m.formulation
+    tol = tolerances(m.settle_tol, fm.settle_rel, m.y0, m.g, fm.omega_n, m.tau, coupled=True)[0]
+    np.testing.assert_array_equal(tol, np.full(3, m.settle_tol[0]))  # x's tolerance, 1e-4 of its 1 m range
+    assert r.settled_at is not None and np.all(np.abs(r.y[-1] - m.g) <= tol)
 
 
 def test_slowdown_hook_drives_the_rollout_with_a_force_rule(model):
@@ -128,7 +148,7 @@ def test_obstacle_between_start_and_goal_is_avoided_from_random_starts(model):
         closest_free = min(closest_free, np.linalg.norm(free.y - o, axis=1).min())
         closest = min(closest, np.linalg.norm(r.y - o, axis=1).min())
         assert r.settled_at is not None
-        assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, y0, GOAL))
+        assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, y0, GOAL, coupled=True))
     assert closest >= 0.012
     assert closest_free < 0.005  # without the coupling some of these paths would nearly hit it
 
@@ -140,15 +160,16 @@ def test_obstacle_behind_the_start_changes_nothing(model):
         behind = y0 - 0.05 * (GOAL - y0) / np.linalg.norm(GOAL - y0)
         free = dmp.rollout(model, y0=y0)
         r = coupling.rollout_with_obstacles(model, [behind], 1000.0, 20 / np.pi, y0=y0)
-        assert len(r.t) == len(free.t)
-        assert np.abs(r.y - free.y).max() <= 1e-9
+        # the same path; it may end a few samples sooner, the coupled DOFs ending to one scale (x's tolerance)
+        assert len(free.t) - 5 <= len(r.t) <= len(free.t)
+        assert np.abs(r.y - free.y[: len(r.t)]).max() <= 1e-9
 
 
 def test_several_obstacles_and_bad_input(model):
     obstacles = [0.5 * (START + GOAL) + [0.0, 0.0, 0.01], 0.75 * GOAL]
     r = coupling.rollout_with_obstacles(model, obstacles, 1000.0, 20 / np.pi)
     assert all(np.linalg.norm(r.y - o, axis=1).min() > 0.005 for o in obstacles)
-    assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, START, GOAL))
+    assert np.all(np.abs(r.y[-1] - GOAL) <= end_tol(model, START, GOAL, coupled=True))
     t, Y = arc_demo()
     with pytest.raises(ValueError, match="3-DOF"):
         coupling.rollout_with_obstacles(dmp.fit(t, Y[:, :2]), [], 1.0, 1.0)

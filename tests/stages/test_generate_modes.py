@@ -97,7 +97,26 @@ def test_task_model_avoids_an_obstacle_and_reaches_the_goal(tmp_path):
     d_avoid = np.linalg.norm(pa - obstacle, axis=1).min()
     assert d_free < 1e-3 and d_avoid > 0.01
     tol = json.loads((tmp_path / "m.json").read_text())["dmps"]["raw"]["settle_tol"]
-    assert np.all(np.abs(pa[-1] - goal) <= tol)  # the settling criterion holds per DOF (1e-4 of its range)
+    # the settling criterion under a coupling: every DOF within the largest DOF's tolerance (1e-4 of its range)
+    assert np.all(np.abs(pa[-1] - goal) <= max(tol))
+
+
+def test_obstacle_beside_a_straight_line_along_x_is_avoided_though_y_and_z_never_moved(tmp_path):
+    # The lecture's example exactly (issue 21): x from 0 to 1 m, y and z constant at 0 (their fitted tolerance
+    # is 0), an obstacle 20 mm beside the line. The coupling moves y; y then ends to x's tolerance.
+    t = np.arange(0, 2.0001, 0.01)
+    x = min_jerk(t / 2)
+    pd.DataFrame({"t": t, "x": x, "y": 0 * t, "z": 0 * t}).to_csv(tmp_path / "line.csv", index=False)
+    assert invoke("fit", tmp_path / "line.csv", "--out", tmp_path / "m.json", "--space", "raw").exit_code == 0
+    tol = json.loads((tmp_path / "m.json").read_text())["dmps"]["raw"]["settle_tol"]
+    assert tol[1] == tol[2] == 0.0  # the case: y and z did not move in the demonstration
+    r = invoke("generate", tmp_path / "m.json", "--obstacle", "0.5,0.02,0", "--out", tmp_path / "D")
+    assert r.exit_code == 0, r.output
+    p = read_table(tmp_path / "D" / "trajectory.csv", "raw")[["x", "y", "z"]].to_numpy()
+    assert np.linalg.norm(p - [0.5, 0.02, 0.0], axis=1).min() >= 0.040
+    assert np.ptp(p[:, 1]) > 0.040  # it went round: y moved by more than the obstacle's offset
+    np.testing.assert_allclose(p[0], [0.0, 0.0, 0.0], atol=1e-12)
+    assert np.abs(p[-1] - [1.0, 0.0, 0.0]).max() <= 1e-4  # at the goal, to x's tolerance (1e-4 of its 1 m)
 
 
 def test_task_space_pose_goal(tmp_path, pipeline):
