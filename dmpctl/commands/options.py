@@ -67,3 +67,24 @@ def peg_option(func: Any) -> Any:
         "--peg", type=click.Choice(PEG_CHOICES), default="round", show_default=True,
         help="The peg and hole: the thesis's round one or the DMP lecture's square one (10 mm peg, 10.8 mm hole).",
     )(func)  # fmt: skip
+
+
+def hybrid_options(func: Any) -> Any:
+    """--force-reference/--press/--friction: the hybrid controller's force settings, shared by execute and sweep
+    (not given: :class:`~dmpctl.control.strategies.hybrid.HybridSettings`' defaults, the one place they are set)."""
+    func = click.option(
+        "--friction", default=None, type=click.FloatRange(0.0, 1.0), metavar="MU",
+        help="hybrid: lateral friction allowance: a lateral force up to MU x the normal force is the friction "
+        "of the surface the tool slides on and does not move it (0: none; default: the controller's).",
+    )(func)  # fmt: skip
+    func = click.option(
+        "--press", default=None, type=click.Choice(["max", "add"]),
+        help="hybrid: the learned press and the z spring's: the larger of the two (max) or their sum (add; "
+        "before issue 18); default: the controller's.",
+    )(func)  # fmt: skip
+    func = click.option(
+        "--force-reference", default=None, type=click.Choice(["learned", "zero"]),
+        help="hybrid: track the learned force profile, or 0 N (pure compliance, the ablation); default: the "
+        "controller's.",
+    )(func)  # fmt: skip
+    return func

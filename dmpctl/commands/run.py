@@ -11,6 +11,7 @@ from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     ROBOT_SEED_HELP,
     float_list,
+    hybrid_options,
     peg_option,
 )
 from dmpctl.output import Table, console
@@ -237,10 +238,7 @@ Examples:
     "--force-limit", default=60.0, show_default=True, type=float,
     help="Stop above this force [N] (sim and rtde; the sim's protective stop is at 150 N).",
 )  # fmt: skip
-@click.option(
-    "--force-reference", type=click.Choice(["learned", "zero"]), default="learned", show_default=True,
-    help="hybrid: track the learned force profile, or 0 N (pure compliance, the ablation).",
-)  # fmt: skip
+@hybrid_options
 @click.option("--ros1", is_flag=True, help="ros: ROS 1 action name and a ROS 1 bag.")
 @click.option(
     "--wrench", default="rtde", show_default=True, metavar="rtde|ft300:DEVICE",
@@ -252,7 +250,7 @@ Examples:
 @handle_errors
 def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, robot_seed, phase_stop, rotational,
             iterations, search_pattern, search_radius, insert_depth, inject_text, host, approach, dry_run,
-            force_limit, force_reference, ros1, wrench, resume, peg, as_json):  # fmt: skip
+            force_limit, force_reference, press, friction, ros1, wrench, resume, peg, as_json):  # fmt: skip
     """Run generated trajectories through a robot driver and log every execution.
 
     sim: the MuJoCo UR5 inserts the peg at every hole with each strategy (true hole positions, calibration
@@ -270,7 +268,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
 
         return strategy_settings(peg, search_pattern=search_pattern, search_radius_mm=search_radius,
                                  insert_depth_mm=insert_depth, phase_stop=phase_stop,
-                                 force_reference=force_reference, rotational=rotational)  # fmt: skip
+                                 force_reference=force_reference, press=press, friction=friction,
+                                 rotational=rotational)  # fmt: skip
 
     with progress_bar(as_json) as progress:
         if driver == "sim":

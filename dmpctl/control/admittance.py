@@ -118,12 +118,18 @@ class Admittance:
         """Largest |eigenvalue| of each axis's Ad (< 1 means the discrete axis is asymptotically stable)."""
         return np.array([np.abs(np.linalg.eigvals(A)).max() for A in self._Ad])
 
-    def step(self, f_ext: np.ndarray, f_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Advance one period with the force error ``f_ext - f_ref`` held; return (offset, offset velocity)."""
+    def step(
+        self, f_ext: np.ndarray, f_ref: np.ndarray | None = None, band: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one period with the force error ``f_ext - f_ref`` held; return (offset, offset velocity).
+
+        ``band``: this period's dead-band per axis instead of the gains' (a friction allowance widens the
+        lateral one under a normal force).
+        """
         e = np.asarray(f_ext, dtype=float)[: self.gains.n]
         if f_ref is not None:
             e = e - np.asarray(f_ref, dtype=float)[: self.gains.n]
-        u = np.sign(e) * np.maximum(np.abs(e) - self._band, 0.0)
+        u = np.sign(e) * np.maximum(np.abs(e) - (self._band if band is None else band), 0.0)
         Ad, Bd = self._Ad, self._Bd
         x = Ad[:, 0, 0] * self.x + Ad[:, 0, 1] * self.v + Bd[:, 0] * u
         v = Ad[:, 1, 0] * self.x + Ad[:, 1, 1] * self.v + Bd[:, 1] * u

@@ -17,15 +17,18 @@ def strategy_settings(
     search_radius_mm: float | None = None,
     insert_depth_mm: float | None = None,
     phase_stop: bool = False,
-    force_reference: str = "learned",
+    force_reference: str | None = None,
+    press: str | None = None,
+    friction: float | None = None,
     rotational: bool = False,
 ) -> dict[str, Any]:
     """Per-strategy settings (:func:`dmpctl.control.strategies.make`) from ``execute``'s options.
 
     ``insert_depth_mm``: how far below the rim the trajectories end, the search's surface for contact
     detection (None: the search detects contact without it, as ``sweep`` runs it); ``phase_stop``,
-    ``force_reference``, ``rotational``: the hybrid controller's, and so also of the search and alignment
-    that run under it.
+    ``force_reference``, ``press``, ``friction``, ``rotational``: the hybrid controller's, and so also of the
+    search and alignment that run under it (None: :class:`~dmpctl.control.strategies.hybrid.HybridSettings`'
+    default, the one place it is set).
     """
     from dmpctl.control.admittance import default_rotational_gains
     from dmpctl.control.strategies.align import AlignSettings
@@ -37,5 +40,8 @@ def strategy_settings(
     if search_radius_mm is not None:
         search = search.with_(radius_m=search_radius_mm / 1000.0)
     rot = default_rotational_gains() if rotational else None
-    hybrid = HybridSettings(phase_stop=phase_stop, force_reference=force_reference, rotational=rot)
+    given = {"force_reference": force_reference, "press": press, "friction": friction}
+    hybrid = HybridSettings(
+        phase_stop=phase_stop, rotational=rot, **{k: v for k, v in given.items() if v is not None}
+    )
     return {"hybrid": hybrid, "search": search, "align": AlignSettings.for_peg(peg, search)}

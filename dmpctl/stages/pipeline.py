@@ -65,6 +65,10 @@ class StudySettings:
     #: record/execute --peg, and generate --yaw-spread (seed 0: every cell gets the same turned grid)
     peg: str = "round"
     yaw_spread_deg: float = 0.0
+    #: execute --force-reference, --press, --friction (hybrid; None: HybridSettings' defaults)
+    force_reference: str | None = None
+    press: str | None = None
+    friction: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -129,7 +133,9 @@ def _strategy_settings(settings: StudySettings) -> dict[str, Any]:
     from dmpctl.episodes.settings import strategy_settings
 
     return strategy_settings(settings.peg, search_pattern=settings.search_pattern,
-                             search_radius_mm=settings.search_radius_mm, phase_stop=settings.phase_stop)  # fmt: skip
+                             search_radius_mm=settings.search_radius_mm, phase_stop=settings.phase_stop,
+                             force_reference=settings.force_reference, press=settings.press,
+                             friction=settings.friction)  # fmt: skip
 
 
 def planned_holes(settings: StudySettings) -> list[PlannedHole]:

@@ -258,3 +258,42 @@ def test_a_driver_without_a_force_sensor_runs_position_control_only(robot, inser
     assert log.outcome == "completed" and not np.any(log.wrench)
     with pytest.raises(SafetyError, match="strategy hybrid needs a force sensor; this driver has none"):
         run_hybrid(NoSensor(robot, insert.q[0], far_rim()), insert, ForceProfile.zero(), robot)
+
+
+# ------------------------------------------------------------------------------ hybrid: press and friction
+@pytest.mark.parametrize(("learned_n", "below_mm"), [(5.0, 3.0), (2.0, 3.0)])
+def test_hybrid_presses_the_larger_of_the_learned_and_the_springs_press(robot, learned_n, below_mm):
+    """A plan that slides ``below_mm`` under a flat surface, tracking a learned press: at rest on the surface
+    the z spring (K_z) presses K_z δ by itself. press="add" tracks the learned press on top of it; "max"
+    presses the larger of the two. The equilibrium of M x'' + D x' + K x = f - f_ref with the dead-band b
+    (e > 0): f = f_ref + K x + b, x = δ (the surface holds the tool up), f_ref = max(0, F - K δ) for "max"."""
+    beside = RIM[:2] + np.array([0.01, 0.0])  # on the flat top, 10 mm from the hole's axis
+    below = below_mm / 1000.0
+    traj = descent(robot, beside, RIM[2] + 0.01, RIM[2] - below, 1.0)
+    gains = HybridSettings().gains
+    k, band = gains.stiffness[2], gains.deadband[2]
+    profile = ForceProfile(np.array([0.0, 1.0]), np.array([[0.0, 0.0, learned_n]] * 2))
+    for press, expected in (("add", learned_n + k * below), ("max", max(learned_n, k * below))):
+        drv = PointMassTool(robot, traj.q[0], RIM)
+        log = run_hybrid(drv, traj, profile, robot, HybridSettings(press=press), settle_s=3.0)
+        assert log.outcome == "completed"
+        assert abs(log.wrench[-1, 2] - (expected + band)) < 0.1, (press, log.wrench[-1, 2], expected + band)
+
+
+def test_hybrid_friction_allowance_ignores_lateral_force_below_mu_times_the_press():
+    """ForceLoop with μ: a lateral force under μ fz moves nothing; above it the tool gives way at the damper's
+    rate (f_lat - μ fz)/D (the admittance acts as a damper, M/D << dt)."""
+    from dmpctl.control.strategies.hybrid import ForceLoop
+
+    gains = HybridSettings().gains
+    mu, fz, dt = 0.3, 5.0, 0.01
+    for f_lat, rate in ((1.2, 0.0), (2.0, (2.0 - mu * fz) / gains.damping[0])):
+        loop = ForceLoop(gains, HybridSettings().filter_hz, dt)
+        w = np.array([f_lat, 0.0, fz, 0.0, 0.0, 0.0])
+        xs = [loop.step(w, np.array([0, 0, fz, 0, 0, 0.0]), mu)[0][0] for _ in range(150)]
+        assert abs((xs[-1] - xs[-51]) / (50 * dt) - rate) < 1e-6 * max(rate, 1.0)
+        if rate == 0.0:
+            assert max(map(abs, xs)) == 0.0
+        no_allowance = ForceLoop(gains, HybridSettings().filter_hz, dt)
+        x0 = [no_allowance.step(w, np.array([0, 0, fz, 0, 0, 0.0]))[0][0] for _ in range(150)]
+        assert abs((x0[-1] - x0[-51]) / (50 * dt) - (f_lat - gains.deadband[0]) / gains.damping[0]) < 1e-6

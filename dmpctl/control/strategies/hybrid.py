@@ -61,6 +61,13 @@ NEEDS_WRENCH = True
 ITERATIVE = False
 
 
+#: How the learned normal force meets the z spring's (:class:`HybridSettings` ``press``).
+PRESS_MODES = ("max", "add")
+#: Largest friction allowance accepted: beyond μ = 1 a lateral force as large as the press would be ignored,
+#: which no chamfer (45°: lateral = normal) could overcome.
+MAX_FRICTION = 1.0
+
+
 @dataclass(frozen=True)
 class HybridSettings:
     """Everything of the hybrid controller besides the admittance gains, with the reasons for the defaults.
@@ -86,6 +93,14 @@ class HybridSettings:
       profile says (pure compliance: the ablation that shows what the learned force adds).
     * ``rotational``: the rotational part of the admittance (None: off, the thesis's controller; gains and
       their reasons: :func:`dmpctl.control.admittance.default_rotational_gains`).
+    * ``press``: how the learned normal force meets the z spring's. ``"max"``: the tool presses with the larger
+      of the two — the learned press is tracked only as far as the spring, held up by a surface the plan runs
+      below, does not press already (the plan's own press and the learned one are not counted twice);
+      ``"add"``: the learned press on top of the spring's (the controller before issue 18).
+    * ``friction``: lateral friction allowance μ: a lateral force up to μ times the normal force (the filtered
+      fz pressing the tool up) is taken for the friction of a surface the tool slides on and does not move
+      the tool; 0: none. Without it, sliding friction drags the laterally compliant tool backwards along its
+      path, past what the chamfer catches.
     """
 
     gains: AdmittanceGains = field(default_factory=default_gains)
@@ -100,10 +115,18 @@ class HybridSettings:
     settle_s: float = DEFAULT_SETTLE_S
     force_reference: str = "learned"
     rotational: RotationalGains | None = None
+    press: str = "add"
+    friction: float = 0.0
 
     def __post_init__(self) -> None:
         if self.force_reference not in ("learned", "zero"):
             raise ValueError(f"force_reference must be 'learned' or 'zero', not {self.force_reference!r}")
+        if self.press not in PRESS_MODES:
+            raise ValueError(f"press must be one of {', '.join(PRESS_MODES)}, not {self.press!r}")
+        if not 0.0 <= self.friction <= MAX_FRICTION:  # NaN too
+            raise ValueError(
+                f"friction allowance must be within 0 to {MAX_FRICTION:g}, got {self.friction!r}"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         out = {k: getattr(self, k) for k in self.__dataclass_fields__ if k not in ("gains", "rotational")}
@@ -183,10 +206,18 @@ class ForceLoop:
         self.lowpass = LowPass(filter_hz, dt, 6)
         self.n = gains.n
 
-    def step(self, w: np.ndarray, f_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(offset (6,), offset velocity (6,), filtered wrench (6,)) for tared wrench ``w`` and ``f_ref`` (6,)."""
+    def step(
+        self, w: np.ndarray, f_ref: np.ndarray, friction: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(offset (6,), offset velocity (6,), filtered wrench (6,)) for tared wrench ``w`` and ``f_ref`` (6,);
+        ``friction``: lateral allowance μ (:class:`HybridSettings`): the x, y dead-band is at least μ times the
+        normal force."""
         wf = self.lowpass(w)
-        x, xv = self.adm.step(wf[: self.n], f_ref[: self.n])
+        band = None
+        if friction > 0.0:
+            band = np.array(self.adm.gains.deadband, dtype=float)
+            band[:2] = np.maximum(band[:2], friction * max(0.0, float(wf[2])))
+        x, xv = self.adm.step(wf[: self.n], f_ref[: self.n], band)
         dx, dv = np.zeros(6), np.zeros(6)
         dx[: self.n], dv[: self.n] = x, xv
         return dx, dv, wf
@@ -251,6 +282,18 @@ class Hybrid:
         f_ref[:3] = self.profile.at(s) * self.ref_mask
         return f_ref
 
+    def pressing_reference(self, s: float) -> np.ndarray:
+        """:meth:`reference`, its learned press less what the z spring already presses (``press="max"``).
+
+        Held ``x_z`` above the plan by a surface, the spring presses ``K_z x_z``; tracking the learned press
+        ``f`` on top would press ``f + K_z x_z``. Tracking ``max(0, f - K_z x_z)`` presses ``max(f, K_z x_z)``.
+        """
+        f_ref = self.reference(s)
+        if self.settings.press == "max" and f_ref[2] > 0.0:
+            spring = self.settings.gains.stiffness[2] * max(0.0, float(self.force.adm.x[2]))
+            f_ref[2] = max(0.0, f_ref[2] - spring)
+        return f_ref
+
     def advance(self, rate: float) -> None:
         """Move the time index on by one tick (then count the settle down)."""
         T = self.traj.duration
@@ -267,7 +310,7 @@ class Hybrid:
             T = self.traj.duration
             return End(STOP_TIMEOUT, f"time index {self.s:.2f} s of {T:.2f} s after {tick.t:.2f} s")
         rate = self.rate(tick.q)
-        dx, dv, wf = self.force.step(tick.wrench, self.reference(self.s))
+        dx, dv, wf = self.force.step(tick.wrench, self.pressing_reference(self.s), self.settings.friction)
         self.rotate(tick.q, wf, dx, dv)
         q, qd = self.map.joints(self.s, dx, dv, rate)
         phase = PHASE_SETTLE if self.s >= self.traj.duration else PHASE_TRACK
