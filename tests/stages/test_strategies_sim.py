@@ -78,14 +78,16 @@ def test_search_inserts_where_position_and_hybrid_control_do_not(far, tmp_path):
 def test_ilc_learns_the_offset_and_its_learned_trajectory_replays_open_loop(far, tmp_path):
     out = tmp_path / "runs"
     rows = execute_sim(
-        far, out, strategy="ilc", workers=1, errors=ERRORS, holes=[2], iterations=4, settings=SETTINGS
+        far, out, strategy="ilc", workers=1, errors=ERRORS, holes=[2], iterations=5, settings=SETTINGS
     )
-    # measured: peak force 10.0, 21.5, 17.4, 0.9 N (attempts 2-3 meet the chamfer on the way in), 9.4 s -> 7.2 s
-    assert [r["iteration"] for r in rows] == [1, 2, 3, 4] and all(r["success"] for r in rows)
+    # measured: peak force 10.0, 19.8, 14.6, 17.0, 0.9 N with MuJoCo 4.2 (attempts 2-4 meet the chamfer on the
+    # way in; with 4.1 the fourth attempt was already the converged one), 9.3 s -> 7.2 s; learned error 2.56 ->
+    # 0.03 mm. Holes 1, 3, 4 likewise end below their first attempt's peak within five attempts.
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4, 5] and all(r["success"] for r in rows)
     assert (
         rows[-1]["peak_force_n"] < rows[0]["peak_force_n"] and rows[-1]["duration_s"] < rows[0]["duration_s"]
     )
-    docs = [read_json(out / "ilc" / f"hole_2_it{k}.json", "execlog") for k in (1, 2, 3, 4)]
+    docs = [read_json(out / "ilc" / f"hole_2_it{k}.json", "execlog") for k in (1, 2, 3, 4, 5)]
     errors = [d["strategy_result"]["learning"]["error_mm"] for d in docs]
     assert errors[-1] < 0.5 * errors[0]  # convergence, measured
     learned = out / "ilc" / "learned"
@@ -94,7 +96,7 @@ def test_ilc_learns_the_offset_and_its_learned_trajectory_replays_open_loop(far,
     replay = execute_sim(learned, tmp_path / "replay", strategy="positional", workers=1, errors=ERRORS)
     assert replay[0]["success"], replay[0]
     summary = evaluate([out], tmp_path / "report", plots=False)
-    assert [c["iteration"] for c in summary["convergence"]["ilc"]] == [1, 2, 3, 4]
+    assert [c["iteration"] for c in summary["convergence"]["ilc"]] == [1, 2, 3, 4, 5]
     assert summary["overall"]["ilc"]["n"] == 1  # the last attempt counts
 
 
