@@ -36,7 +36,8 @@ class Job:
 
     ``rim_nominal``: the rim the cell is told about [m], base frame (the sim adds the hole's estimate error
     to place its block; a robot takes it as its estimate of the rim); ``yaw_deg``: the hole turned about the
-    vertical (manifest ``yaw_deg``; 0: the taught orientation).
+    vertical (manifest ``yaw_deg``; 0: the taught orientation); ``approach_m``: the plan's approach deviation
+    (horizontal, vertical) [m] from the demonstrated approach carried to the hole (None: not measured).
     """
 
     hole_id: int
@@ -50,6 +51,7 @@ class Job:
     rim_nominal: tuple[float, float, float]
     plan: Plan = field(compare=False, repr=False)
     yaw_deg: float = 0.0
+    approach_m: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

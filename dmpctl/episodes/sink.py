@@ -35,6 +35,11 @@ def execlog_document(
             "z": job.z,
             "yaw_deg": job.yaw_deg,
             "rim_nominal": list(job.rim_nominal),
+            **(
+                {}
+                if job.approach_m is None
+                else {"approach_horizontal_m": job.approach_m[0], "approach_vertical_m": job.approach_m[1]}
+            ),
         },  # fmt: skip
         "trajectory": job.traj_path,
         "log_file": log_file,

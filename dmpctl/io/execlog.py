@@ -44,6 +44,10 @@ def episode_stem(hole_id: int, iteration: int, iterative: bool) -> str:
     return f"hole_{hole_id}_it{iteration}" if iterative else f"hole_{hole_id}"
 
 
+def _opt(v: Any) -> float | None:
+    return None if v is None else float(v)
+
+
 def log_path(run_dir: str | Path, strategy: str, hole_id: int, iteration: int, iterative: bool) -> Path:
     """Where the JSON of an episode lies in a run directory (it exists once the episode is complete)."""
     return Path(run_dir) / strategy / f"{episode_stem(hole_id, iteration, iterative)}.json"
@@ -86,6 +90,9 @@ class LoggedHole:
     y: float
     z: float
     yaw_deg: float = 0.0
+    #: the plan's approach deviation from the demonstrated approach carried here [m] (None: not logged)
+    approach_horizontal_m: float | None = None
+    approach_vertical_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -150,7 +157,8 @@ def read_execlog(path: str | Path, check_ticks: bool = True) -> ExecLog:
         read_ticks(tick_log)
     h = doc["hole"]
     hole = LoggedHole(int(h["hole_id"]), float(h["radius_mm"]), float(h["angle_deg"]), float(h["x"]), float(h["y"]),
-                      float(h["z"]), float(h.get("yaw_deg", 0.0)))  # fmt: skip
+                      float(h["z"]), float(h.get("yaw_deg", 0.0)), _opt(h.get("approach_horizontal_m")),
+                      _opt(h.get("approach_vertical_m")))  # fmt: skip
     return ExecLog(
         path, doc["strategy"], hole, int(doc["iteration"]), bool(doc["success"]), doc["reason"],
         float(doc["final_depth_m"]), float(doc["final_lateral_m"]), float(doc["peak_force_n"]),

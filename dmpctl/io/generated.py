@@ -124,6 +124,14 @@ def read_manifest(traj_dir: Path) -> dict[str, Any]:
     return manifest
 
 
+def approach(entry: dict[str, Any]) -> tuple[float, float] | None:
+    """A manifest entry's approach deviation (horizontal, vertical) [m] from the demonstrated approach carried
+    to its hole (``generate``'s, :mod:`dmpctl.models.approach`); None for a manifest written before it."""
+    if "approach_horizontal_m" not in entry or "approach_vertical_m" not in entry:
+        return None
+    return float(entry["approach_horizontal_m"]), float(entry["approach_vertical_m"])
+
+
 def select_holes(
     traj_dir: Path, manifest: dict[str, Any], holes: Iterable[int] | None
 ) -> list[dict[str, Any]]:

@@ -359,16 +359,22 @@ def success_table(summary: Mapping[str, Any]) -> Table:
         table.add_column(STRATEGY_STYLE.get(s, (None, None, s))[2], justify="right")
     cells: dict[tuple[float, str], str] = {}
     radii: list[float] = []
+    approach: dict[float, str] = {}  # the plans' warp explains misses: shown beside the rates
     for r in summary.get("per_radius", []):
         key = float(r["radius_mm"])
         if key not in radii:
             radii.append(key)
         cells[(key, r["strategy"])] = f"{r['successes']}/{r['n']}  {100 * r['ratio']:5.1f} %"
+        if "max_approach_z_mm" in r:
+            approach[key] = f"{r['max_approach_xy_mm']:.2f} / {r['max_approach_z_mm']:+.2f}"
+    if approach:
+        table.add_column("approach Δxy / Δz [mm]", justify="right")
     for key in sorted(radii):
-        table.add_row(f"{key:g}", *[cells.get((key, s), "–") for s in strategies])
+        table.add_row(f"{key:g}", *[cells.get((key, s), "–") for s in strategies],
+                      *([approach.get(key, "–")] if approach else []))  # fmt: skip
     overall = summary.get("overall", {})
     table.add_row(
         "all", *[f"{overall[s]['successes']}/{overall[s]['n']}  {100 * overall[s]['ratio']:5.1f} %" if s in overall else "–"
-                 for s in strategies], style="bold",
+                 for s in strategies], *([""] if approach else []), style="bold",
     )  # fmt: skip
     return table

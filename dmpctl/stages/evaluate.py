@@ -48,7 +48,7 @@ def _strategy_order() -> dict[str, int]:
 
 RESULT_COLUMNS = (
     "hole_id", "radius_mm", "angle_deg", "strategy", "success", "depth_mm", "peak_force_n", "reason", "lateral_mm",
-    "iteration", "duration_s", "peg", "yaw_deg",
+    "iteration", "duration_s", "peg", "yaw_deg", "approach_xy_mm", "approach_z_mm",
 )  # fmt: skip
 #: Radii closer than this are one group [mm] (user hole lists give computed radii).
 RADIUS_DECIMALS = 3
@@ -110,6 +110,8 @@ def _row(log: ExecLog) -> dict[str, Any]:
         "duration_s": log.duration_s,
         "peg": log.peg,  # logs from before the square peg: the round one
         "yaw_deg": h.yaw_deg,
+        "approach_xy_mm": None if h.approach_horizontal_m is None else 1000.0 * h.approach_horizontal_m,
+        "approach_z_mm": None if h.approach_vertical_m is None else 1000.0 * h.approach_vertical_m,
     }
 
 
@@ -186,14 +188,15 @@ def ratios(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], dict[s
     """Success counts per (radius, strategy) and per strategy: (per_radius, overall); iterative strategies
     count their last iteration."""
     rows = final_attempts(rows)
-    per: dict[tuple[float, str], list[bool]] = {}
+    per: dict[tuple[float, str], list[dict[str, Any]]] = {}
     for r in rows:
-        per.setdefault((round(r["radius_mm"], RADIUS_DECIMALS), r["strategy"]), []).append(r["success"])
+        per.setdefault((round(r["radius_mm"], RADIUS_DECIMALS), r["strategy"]), []).append(r)
     order = _strategy_order()
     per_radius = [
-        {"radius_mm": rad, "strategy": s, "n": len(v), "successes": int(sum(v)), "ratio": sum(v) / len(v)}
+        {"radius_mm": rad, "strategy": s, "n": len(v), "successes": sum(bool(r["success"]) for r in v),
+         "ratio": sum(bool(r["success"]) for r in v) / len(v), **_approach(v)}
         for (rad, s), v in sorted(per.items(), key=lambda kv: (kv[0][0], order.get(kv[0][1], 9), kv[0][1]))
-    ]
+    ]  # fmt: skip
     overall: dict[str, dict[str, Any]] = {}
     for r in rows:
         o = overall.setdefault(r["strategy"], {"n": 0, "successes": 0})
@@ -204,13 +207,25 @@ def ratios(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], dict[s
     return per_radius, overall
 
 
+def _approach(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """The largest approach deviations of a radius's holes: horizontal, and the vertical one of largest
+    magnitude with its sign [mm] (nothing if the logs do not carry them)."""
+    xy = [r["approach_xy_mm"] for r in rows if r["approach_xy_mm"] is not None]
+    z = [r["approach_z_mm"] for r in rows if r["approach_z_mm"] is not None]
+    if not xy or not z:
+        return {}
+    return {"max_approach_xy_mm": max(xy), "max_approach_z_mm": max(z, key=abs)}
+
+
 def _results_csv(rows: Sequence[dict[str, Any]]) -> str:
     lines = [",".join(RESULT_COLUMNS)]
     for r in rows:
         cells = []
         for c in RESULT_COLUMNS:
             v = r[c]
-            if isinstance(v, bool):
+            if v is None:
+                cells.append("")
+            elif isinstance(v, bool):
                 cells.append("true" if v else "false")
             elif isinstance(v, float):
                 cells.append(f"{v:.6g}")

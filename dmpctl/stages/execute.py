@@ -181,6 +181,7 @@ def plan_jobs(
                     tuple(float(v) for v in rim),
                     plans[h],
                     float(e.get("yaw_deg", 0.0)),
+                    generated.approach(e),
                 )  # fmt: skip
             )
     return jobs

@@ -90,7 +90,7 @@ def _jobs(
             x, y, z = (float(e.get(k, g)) for k, g in zip("xyz", goal, strict=True))
             rim = (x, y, z + float(task_depth_m))  # the rim estimate: the task's depth above the goal
             out.append(Job(int(e["hole_id"]), float(e.get("radius_mm", 0.0)), float(e.get("angle_deg", 0.0)), x, y, z,
-                           strategy, str(path), rim, plan))  # fmt: skip
+                           strategy, str(path), rim, plan, approach_m=generated.approach(e)))  # fmt: skip
     return out
 
 

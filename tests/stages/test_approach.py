@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 from click.testing import CliRunner
 
 from dmpctl.cli import cli
@@ -107,3 +108,39 @@ def test_joint_chain_deviation_equals_a_recomputation_by_pinocchio(tmp_path, pip
         assert abs(entries[h]["approach_horizontal_m"] - np.linalg.norm(d[:, :2], axis=1).max()) < 1e-6
     # the warp this measures is there: millimetres at 150 mm, on opposite sides for opposite holes
     assert max(abs(entries[h]["approach_vertical_m"]) for h in range(2, 6)) > 1e-3
+
+
+def test_execute_logs_and_evaluate_reports_each_holes_approach_deviation(tmp_path, pipeline):
+    """The manifest's figures travel with the episodes: each log's hole carries them, results.csv has them in
+    mm per hole, and a radius's row the largest horizontal one and the vertical one of largest magnitude."""
+    doc = json.loads(pipeline["model"].read_text())
+    taught = np.array(doc["taught"]["goal_position"], dtype=float)
+    taught[2] = np.mean(doc["taught"]["demo_goal_z"])
+    holes = [taught + 0.15 * np.array([np.cos(a), np.sin(a), 0.0]) for a in np.deg2rad([45.0, 225.0])]
+    rows = ["hole_id,x,y,z"] + [f"{h},{p[0]:.17g},{p[1]:.17g},{p[2]:.17g}" for h, p in enumerate(holes, 1)]
+    (tmp_path / "holes.csv").write_text("\n".join(rows) + "\n")
+    gen = invoke("generate", pipeline["model"], "--out", tmp_path / "g", "--holes", tmp_path / "holes.csv",
+                 "--no-plots")  # fmt: skip
+    assert gen.exit_code == 0, gen.output
+    entries = read_json(tmp_path / "g" / "manifest.json", "manifest")["trajectories"]
+    run = invoke("execute", tmp_path / "g", "--strategy", "positional", "--out", tmp_path / "runs")
+    assert run.exit_code == 0, run.output
+    for e in entries:
+        logged = read_json(tmp_path / "runs" / "positional" / f"hole_{e['hole_id']}.json", "execlog")["hole"]
+        assert logged["approach_vertical_m"] == e["approach_vertical_m"]
+        assert logged["approach_horizontal_m"] == e["approach_horizontal_m"]
+    ev = invoke("evaluate", tmp_path / "runs", "--out", tmp_path / "report", "--no-plots")
+    assert ev.exit_code == 0, ev.output
+    assert "approach Δxy / Δz [mm]" in ev.output
+    results = pd.read_csv(tmp_path / "report" / "results.csv")
+    by_hole = {e["hole_id"]: e for e in entries}
+    for _, r in results.iterrows():
+        e = by_hole[int(r["hole_id"])]
+        assert abs(r["approach_z_mm"] - 1000 * e["approach_vertical_m"]) < 1e-5
+        assert abs(r["approach_xy_mm"] - 1000 * e["approach_horizontal_m"]) < 1e-5
+    (row,) = json.loads((tmp_path / "report" / "summary.json").read_text())["per_radius"]
+    vertical = [1000 * e["approach_vertical_m"] for e in entries]
+    assert row["max_approach_z_mm"] == max(vertical, key=abs)
+    assert row["max_approach_xy_mm"] == max(1000 * e["approach_horizontal_m"] for e in entries)
+    # opposite holes of the joint chain are warped to opposite sides: the signed largest is not the largest
+    assert vertical[0] * vertical[1] < 0

@@ -78,6 +78,9 @@ def test_ratios_results_and_summary_are_exact(runs, tmp_path):
             "yaw_deg",
         ):
             typed[k] = float(typed[k])
+        for k in ("approach_xy_mm", "approach_z_mm"):  # the fixture's logs are of plans without the figure
+            assert typed[k] == ""
+            typed[k] = None
         jsonschema.validate(typed, schema)
     by = df.groupby(["radius_mm", "strategy"])["success"].apply(lambda s: (s == "true").mean())
     assert by[("30", "positional")] == 0.75 and by[("90", "hybrid")] == 0.5
