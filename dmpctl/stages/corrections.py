@@ -6,7 +6,7 @@ corrections, ILC's learned term). That is the local position error of the cell â
 the arm, the demonstration's own off-axis descent, the hole-position estimate â€” and it is smooth over the
 workspace. Each episode's correction profile ``c(s)`` is shaped as ILC shapes what it learns
 (:func:`dmpctl.control.strategies.ilc.anticipate`: centred in the bore, in place before the contact, Q
-low-passed, lateral only); of an ILC run, the term it learned last is taken as it is. A field is fitted over
+low-passed, lateral, and in z the seat's height inside the bore); of an ILC run, the term it learned last is taken as it is. A field is fitted over
 the holes' positions.
 
 Model: affine in the hole's position, per time sample and axis, by least squares,
@@ -90,7 +90,7 @@ def _on(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
 def measurements(run_dirs: Sequence[str | Path]) -> list[Measurement]:
     """The correction profile of every hole whose last search/ILC episode in ``run_dirs`` succeeded."""
     from dmpctl.control.loop import PHASE_INSERT, PHASE_SEARCH
-    from dmpctl.control.strategies.ilc import IlcSettings, anticipate, fade_in, q_filter
+    from dmpctl.control.strategies.ilc import IlcSettings, fade_in, learnable, q_filter
     from dmpctl.io.execlog import ExecLog, find_execlogs, read_execlog
 
     last: dict[tuple[str, int], ExecLog] = {}
@@ -126,8 +126,8 @@ def measurements(run_dirs: Sequence[str | Path]) -> list[Measurement]:
         s_contact = float(s[phase == PHASE_SEARCH][0]) if (phase == PHASE_SEARCH).any() else None
         s_entry = float(s[phase == PHASE_INSERT][0]) if (phase == PHASE_INSERT).any() else None
         push = log.strategy_result.get("entry_push_xy_m")
-        e = anticipate(t, dx, dx, s_contact, s_entry, settings, None if push is None else np.asarray(push))
-        e[:, [k for k in range(3) if k not in settings.axes]] = 0.0  # what ILC learns: lateral (see there)
+        # what ILC learns (see there): lateral, and upwards in z inside the bore (the seat's height)
+        e = learnable(t, dx, dx, s_contact, s_entry, settings, None if push is None else np.asarray(push))
         c = fade_in(
             t, q_filter(e, dt, settings.q_cutoff_hz, settings.q_order), min(settings.fade_s, 0.25 * t[-1])
         )

@@ -14,7 +14,14 @@ from helpers.loop import CLEARANCE, RIM, PointMassTool, descent, run_positional
 from dmpctl import scenario
 from dmpctl.control.loop import PHASE_SEARCH, PHASE_TARE, ExecutionLog, Safety, execute
 from dmpctl.control.plan import ForceProfile, Plan
-from dmpctl.control.strategies.ilc import Ilc, IlcSettings, correction_profile, q_filter
+from dmpctl.control.strategies.ilc import (
+    Ilc,
+    IlcSettings,
+    anticipate,
+    correction_profile,
+    learnable,
+    q_filter,
+)
 from dmpctl.control.strategies.search import SearchSettings
 from dmpctl.robot.model import RobotModel
 
@@ -92,3 +99,23 @@ def test_ilc_learns_the_hole_offset_and_stops_searching(robot):
     drv = PointMassTool(robot, learned.q[0], RIM + off)
     log = run_positional(drv, learned, robot)
     assert log.outcome == "completed" and drv.insertion_depth() > 0.018
+
+
+def test_learnable_keeps_z_only_inside_the_bore_and_only_upwards():
+    """Before the entry a z correction is the surface press (not learned); inside the bore an upward one is
+    the seat holding the peg above the plan (learned as it is), a downward one is the admittance tracking a
+    press (not learned); x and y follow anticipate()."""
+    t = DT * np.arange(500)
+    dx = np.zeros((len(t), 3))
+    dx[100:300, 2] = 0.0025  # pressing on the surface while searching (s 1-3)
+    dx[300:400, 2] = -0.0004  # in the bore, pulled down by a learned press
+    dx[400:, 2] = 0.0018  # on the seat, held 1.8 mm above the plan
+    dx[300:, :2] = [0.001, 0.0]
+    st = IlcSettings()
+    e = learnable(t, dx, dx, 1.0, 3.0, st)
+    assert np.all(e[:300, 2] == 0.0) and np.all(e[300:400, 2] == 0.0)
+    np.testing.assert_array_equal(e[400:, 2], 0.0018)
+    np.testing.assert_array_equal(e[:, :2], anticipate(t, dx, dx, 1.0, 3.0, st)[:, :2])
+    lateral_only = learnable(t, dx, dx, 1.0, 3.0, IlcSettings(axial=False))
+    assert np.all(lateral_only[:, 2] == 0.0)
+    assert np.all(learnable(t, dx, dx, None, None, st)[:, 2] == 0.0)  # never entered: nothing in z

@@ -118,3 +118,33 @@ def test_execute_cli_refuses_what_a_driver_cannot_run_in_one_line(far, tmp_path)
     assert code == 0, err
     (row,) = json.loads(out)["results"]
     assert row["reason"] == "protective_stop" and row["duration_s"] == pytest.approx(1.5, abs=0.03)
+
+
+def test_ilc_learns_the_seats_height_so_its_trajectory_replays_onto_the_bottom_not_into_it(tmp_path):
+    """A plan 2 mm below the bottom of the blind hole: position control drives the peg into the seat up to
+    the force guard; ILC learns, inside the bore, how far the seat held the peg up, and its learned
+    trajectory replays by position control onto the seat (issue 18: hole 35 of robot 3 replayed into it)."""
+    depth = scenario.HOLE_DEPTH + 0.002
+    robot = RobotModel.load()
+    goal = scenario.TAUGHT_HOLE_TOP - np.array([0.0, 0.0, depth])
+    df = descent(robot, goal, scenario.TOOL_DOWN, Q_REF)
+    g = goal + 0.002 * np.array([np.cos(np.deg2rad(30.0)), np.sin(np.deg2rad(30.0)), 0.0])
+    hole = {"hole_id": 1, "radius_mm": 2.0, "angle_deg": 30.0, "x": float(g[0]), "y": float(g[1]),
+            "z": float(g[2]), "file": "taught.csv", "samples": len(df), "duration_s": 4.0}  # fmt: skip
+    deep = write_sim_generate_dir(tmp_path / "holes", [hole], {"taught.csv": df}, goal, scenario.TOOL_DOWN)
+    settings = {"search": SearchSettings(depth_m=depth)}
+    (plain,) = execute_sim(
+        deep, tmp_path / "pos", strategy="positional", workers=1, errors=ERRORS, settings=settings
+    )
+    assert plain["reason"] == "force_limit"  # measured: 128 N
+    out = tmp_path / "ilc"
+    rows = execute_sim(deep, out, strategy="ilc", workers=1, errors=ERRORS, iterations=5, settings=settings)
+    assert all(r["success"] for r in rows)
+    # measured: the learned z at the goal 0.82, 1.21, 1.40, 1.50, 1.56 mm (the rest is the arm's and the
+    # contact's compliance), peak force 15.0 -> 3.1 N
+    z_end = [read_json(out / "ilc" / f"hole_1_it{k}.json", "execlog")["strategy_result"]["learning"]
+             ["correction_end_mm"][2] for k in range(1, 6)]  # fmt: skip
+    assert all(b > a for a, b in zip(z_end, z_end[1:], strict=False)) and 1.0 < z_end[-1] < 2.0
+    (replay,) = execute_sim(out / "ilc" / "learned", tmp_path / "replay", strategy="positional", workers=1,
+                            errors=ERRORS)  # fmt: skip
+    assert replay["success"] and replay["peak_force_n"] < 0.25 * plain["peak_force_n"], replay

@@ -29,10 +29,14 @@ for DMP coupling terms Gams et al. 2014, IEEE T-RO 30(4); Abu-Dakka et al. 2015,
   value at the contact for the second before it. The next attempt then reaches the surface already
   corrected instead of half-corrected by Q's symmetric spread around the contact; the lateral move is made
   in the air above the rim. The rest of ``e`` (in the bore) is learned where it was measured.
-* Laterally only (``axes`` = x, y): in z the insertion ends on the seat (the bottom of the blind hole
-  stops the peg, and the hybrid z spring absorbs the rest), and what the controller corrected in z during an
-  attempt is the pressing on the surface while it searched — learned, it lowers the next approach where
-  nothing is met and its slope drives the peg into the bottom (measured: 20–50 N impacts at 9 mm/s).
+* Laterally everywhere (``axes`` = x, y); in z only inside the bore (``axial``). Before the entry, what the
+  controller corrected in z is the pressing on the surface while it searched — learned, it lowers the next
+  approach where nothing is met and its slope drives the peg into the bottom (measured: 20–50 N impacts at
+  9 mm/s). Inside the bore, a z offset *upwards* is the seat holding the peg above a plan that runs below
+  it (the z spring absorbing the rest): learned, the plan ends on the seat instead of under it, so the
+  learned trajectory also inserts by position control (without it, a plan 1.8 mm below the seat replayed
+  into the bottom, issue 18). A downward offset in the bore is the admittance tracking the learned press,
+  not a geometric error, and is not learned.
 * ``Q``: zero-phase low-pass, a 2nd-order Butterworth at ``q_cutoff_hz`` = 1 Hz run forwards and backwards
   (``scipy.signal.filtfilt``) over the time index. It keeps what the plan model gets wrong slowly (the hole
   is elsewhere: a step at the contact) and drops what it cannot learn (impacts, the search's wiggles, noise)
@@ -80,6 +84,7 @@ class IlcSettings:
     q_order: int = 2
     fade_s: float = 1.0
     axes: tuple[int, ...] = (0, 1)
+    axial: bool = True
     search: SearchSettings = field(default_factory=SearchSettings)
 
     def __post_init__(self) -> None:
@@ -167,6 +172,26 @@ def anticipate(
     return e
 
 
+def learnable(
+    t: np.ndarray,
+    e: np.ndarray,
+    dx: np.ndarray,
+    s_contact: float | None,
+    s_entry: float | None,
+    settings: IlcSettings,
+    entry_push: np.ndarray | None = None,
+) -> np.ndarray:
+    """What is learned of an attempt's error ``e`` (T, 3): :func:`anticipate`'s lateral error on ``settings.axes``
+    and, with ``settings.axial``, the upward z correction ``dx`` made inside the bore (from the entry on; the
+    module docstring says why only there and only upwards)."""
+    out = anticipate(t, e, dx, s_contact, s_entry, settings, entry_push)
+    out[:, [k for k in range(3) if k not in settings.axes]] = 0.0
+    if settings.axial and s_entry is not None and 2 not in settings.axes:
+        bore = t >= s_entry
+        out[bore, 2] = np.maximum(dx[bore, 2], 0.0)
+    return out
+
+
 class Ilc(Search):
     """Search with a learned coupling term, updated between attempts (see the module docstring)."""
 
@@ -209,8 +234,7 @@ class Ilc(Search):
         e = dx + gamma * f_err
         err = float(np.max(np.hypot(e[:, 0], e[:, 1])))
         err_end = float(np.hypot(e[-1, 0], e[-1, 1]))
-        e = anticipate(t, e, dx, self.s_contact, self.s_entry, self.ilc, self.entry_push)
-        e[:, [k for k in range(3) if k not in self.ilc.axes]] = 0.0
+        e = learnable(t, e, dx, self.s_contact, self.s_entry, self.ilc, self.entry_push)
         learned = success
         if learned:
             dt = float(np.median(np.diff(t)))
