@@ -90,7 +90,7 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print the su
 COMMAND_MODULES = {
     "convert": "learn", "fit": "learn", "generate": "learn",
     "record": "run", "execute": "run", "evaluate": "run",
-    "sweep": "sweep",
+    "sweep": "sweep", "compare": "sweep",
 }  # fmt: skip
 
 

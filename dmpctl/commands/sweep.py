@@ -199,3 +199,63 @@ def sweep(robots, teachers, strategy, radii, per_circle, demos, space, basis, sc
                       + ("" if no_report else ", report.html"))  # fmt: skip
 
     print_summary(summary, as_json, render)
+
+
+@cli.command(
+    epilog="""\b
+Examples:
+  dmpctl compare studies/task studies/joint --strategy positional
+  dmpctl compare studies/press-add studies/press-max --strategy hybrid
+  dmpctl compare studies/task studies/task --strategy positional --strategy-b hybrid"""
+)
+@click.argument("sweep_a", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("sweep_b", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option(
+    "--strategy",
+    required=True,
+    help="The strategy compared (of SWEEP_A, and of SWEEP_B unless --strategy-b).",
+)
+@click.option(
+    "--strategy-b", default=None, help="SWEEP_B's strategy, if another (two strategies of one sweep)."
+)
+@json_option
+@handle_errors
+def compare(sweep_a, sweep_b, strategy, strategy_b, as_json):
+    """Two sweeps (or two strategies) on the same robots, teachers and holes: both success rates per radius,
+    pooled and per robot, with Wilson 95 % intervals and McNemar's exact test on the paired episodes.
+
+    A sweep still running is compared on the episodes it has finished.
+    """
+    from dmpctl.stages.compare import compare as run_compare
+    from dmpctl.stages.compare import read_side
+
+    summary = run_compare(read_side(sweep_a, strategy), read_side(sweep_b, strategy_b or strategy))
+
+    def rate(r: dict[str, Any]) -> str:
+        lo, hi = r["wilson"]
+        return f"{r['successes']}/{r['n']}  {100 * r['ratio']:.1f} % ({100 * lo:.0f}–{100 * hi:.0f})"
+
+    def render(s: dict[str, Any]) -> None:
+        a = f"A {s['a']['strategy']}"
+        b = f"B {s['b']['strategy']}"
+        differs = ", ".join(f"{k} {v[0]} → {v[1]}" for k, v in s["settings_differ"].items()) or "none"
+        table = Table(title=f"{s['pairs']} paired episodes; settings A → B: {differs}")
+        for col in ("radius mm", a, b, "only A", "only B", "McNemar p"):
+            table.add_column(col, justify="right")
+        for r in [*s["per_radius"], {"radius_mm": "all", **s["pooled"]}]:
+            radius = r["radius_mm"] if r["radius_mm"] == "all" else f"{r['radius_mm']:g}"
+            table.add_row(
+                radius, rate(r["a"]), rate(r["b"]), str(r["only_a"]), str(r["only_b"]), f"{r['p']:.3g}"
+            )
+        console.print(table)
+        robots = Table(title="per robot (all its teachers and holes)")
+        for col in ("robot", "A", "B", "B − A", "only A", "only B"):
+            robots.add_column(col, justify="right")
+        for r in s["per_robot"]:
+            robots.add_row(str(r["robot_seed"]), str(r["a"]["successes"]), str(r["b"]["successes"]),
+                           f"{r['b']['successes'] - r['a']['successes']:+d}", str(r["only_a"]), str(r["only_b"]))  # fmt: skip
+        console.print(robots)
+        if s["unpaired"]["a"] or s["unpaired"]["b"]:
+            console.print(f"unpaired (left out): {s['unpaired']['a']} of A, {s['unpaired']['b']} of B")
+
+    print_summary(summary, as_json, render)

@@ -218,13 +218,14 @@ def _tasks(plan: SweepPlan, missing: Sequence[Unit], cells_dir: Path) -> list[Ta
 
 
 # ------------------------------------------------------------------------------------------------ episodes
-def read_episodes(path: Path) -> dict[tuple[int, int, int, str], dict[str, Any]]:
-    """The finished episodes; a last line cut by a kill is removed from the file (it is run again)."""
+def read_episodes(path: Path, repair: bool = True) -> dict[tuple[int, int, int, str], dict[str, Any]]:
+    """The finished episodes; a last line cut by a kill is removed from the file (it is run again), or with
+    ``repair=False`` only skipped (a reader beside a running sweep, whose last line may be being written)."""
     if not path.exists():
         return {}
     data = path.read_bytes()
     end = data.rfind(b"\n") + 1
-    if end < len(data):
+    if end < len(data) and repair:
         with path.open("r+b") as fh:
             fh.truncate(end)
     done: dict[tuple[int, int, int, str], dict[str, Any]] = {}
