@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -150,16 +151,37 @@ def final_approach(robot, Q: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray,
 def generate_holes(
     model: Model, model_path: Path, out_dir: Path, options: GenerateOptions, progress
 ) -> dict[str, Any]:
-    from dmpctl.io.files import sha256_file
-    from dmpctl.io.schema import validate_document
-    from dmpctl.robot.limits import check_trajectory, passes_limits
-
     robot = model.robot.load(model_path)
-    names = list(robot.joint_names)
     holes = holes_for(model, options)
-    P = holes.positions
-    plan = model.plan_holes(holes, robot, options, model_path)
+    plan, field, corrected = _plan(model, model_path, options, robot, holes)
     reference = approach_reference(model, robot, options, model_path)
+    with staged_dir(out_dir) as stage:
+        made = _write_trajectories(stage, plan, holes, robot, options, corrected, reference, progress)
+        if not made.entries:  # nothing to execute: an error, not an empty grid that exits 0
+            raise DataError(model_path, nothing_made(made.refused, plan.unreachable))
+        notes = []
+        if plan.force is not None:
+            (stage / "force.csv").write_bytes(
+                csv_bytes(["t", "fx", "fy", "fz"], [plan.t, *plan.force.T], "force")
+            )
+        else:
+            notes.append("no force profile: the model was learned without a force sensor, so hybrid execution "
+                         "is not possible (execute --strategy positional)")  # fmt: skip
+        (stage / "holes.csv").write_bytes(csv_bytes(list(holes.names), holes.columns(), "holes"))
+        rows = [made.entries[i] for i in sorted(made.entries)]  # the order of the hole table
+        _write_manifest(stage, model, model_path, options, plan, field, made, rows, notes, robot)
+        figures = []
+        if options.plots and made.figure_paths:
+            figures.append(_figure(stage, model, plan.t, holes, made.figure_paths, len(rows), reference))
+    summary = _summary(out_dir, holes, rows, made.refused, plan.unreachable, figures, notes)
+    return {**summary, "space": model.space, "scaling": model.settings.scaling, "format": options.format,
+            "peg": model.peg}  # fmt: skip
+
+
+def _plan(model: Model, model_path: Path, options: GenerateOptions, robot: Any, holes: Any):
+    """The model's plan for ``holes``, moved by the correction field (``--corrections``), and the field and
+    per-hole corrections; UnreachableError unless unreachable holes may be left out."""
+    plan = model.plan_holes(holes, robot, options, model_path)
     field, corrected = None, {}
     if options.corrections:
         from dataclasses import replace
@@ -175,137 +197,151 @@ def generate_holes(
             f"hole {first['hole_id']} is unreachable: {first['reason']}{more}; use --skip-unreachable to leave "
             "unreachable holes out"
         )
-    t = plan.t
-    task = progress.add_task("generate", total=len(holes)) if progress is not None else None
-    entries: dict[int, dict[str, Any]] = {}
-    refused, figure_paths = [], {}
-    q_start = None  # where every trajectory starts (the first kept one's first sample)
-    draw_every = max(1, int(np.ceil(len(holes) / FIGURE_HOLES)))
-    with staged_dir(out_dir) as stage:
-        npz = NpzTrajectoryWriter(stage, t, names) if options.format == "npz" else None
-        for idx, Q, Qd in plan.chunks():
-            ok = passes_limits(t, Q, Qd, robot)
-            # what each trajectory aims at: the hole, or the hole moved by its correction (--corrections)
-            target = P[idx] + 0.001 * np.array(
-                [corrected.get(int(i), {}).get("correction_mm", np.zeros(3)) for i in idx]
-            ).reshape(len(idx), 3)
-            tool_end, deviation = final_approach(robot, Q, target)
-            if reference is not None:  # the approach against the demonstrated one carried to the target
-                window = reference.window(len(t))
-                approach = reference.deviation(tool_points(robot, Q[:, window]), target, len(t))
-            kept = []
-            for k, i in enumerate(idx):
-                hole_id = int(holes.hole_id[i])
-                if not ok[k]:
-                    problems = check_trajectory(t, Q[k], Qd[k], robot)  # the reasons, one line each
-                    refused.append({"hole_id": hole_id, "reason": problems[0], **holes.where(i)})
-                    continue
-                kept.append(k)
-                if q_start is None:
-                    q_start = Q[k, 0].tolist()
-                if npz is None:
-                    name = f"hole_{hole_id}.csv"
-                    (stage / name).write_bytes(hole_csv(t, Q[k], Qd[k], names))
-                else:
-                    name = NPZ_FILE
-                entries[int(i)] = {
-                    "hole_id": hole_id, **holes.where(i), "file": name, "samples": len(t),
-                    "duration_s": float(t[-1]), "max_speed_rad_s": float(np.abs(Qd[k]).max()),
-                    "goal_error_m": float(np.linalg.norm(tool_end[k] - target[k])),
-                    "axis_deviation_m": float(deviation[k]), "q_goal": Q[k, -1].tolist(),
-                    **corrected.get(int(i), {}),
-                }  # fmt: skip
-                if reference is not None:
-                    entries[int(i)]["approach_horizontal_m"] = float(approach[k, 0])
-                    entries[int(i)]["approach_vertical_m"] = float(approach[k, 1])
-                if options.plots and i % draw_every == 0:
-                    figure_paths[int(i)] = robot.fk_batch(Q[k])[0], target[k]
-            if npz is not None and kept:
-                npz.add(holes.hole_id[idx[kept]], Q[kept], Qd[kept])
-            if task is not None:
-                progress.advance(task, len(idx))
-        if not entries:  # nothing to execute: an error, not an empty grid that exits 0
-            raise DataError(model_path, nothing_made(refused, plan.unreachable))
-        if npz is not None:
-            npz.close()
-        notes = []
-        if plan.force is not None:
-            (stage / "force.csv").write_bytes(csv_bytes(["t", "fx", "fy", "fz"], [t, *plan.force.T], "force"))
-        else:
-            notes.append("no force profile: the model was learned without a force sensor, so hybrid execution "
-                         "is not possible (execute --strategy positional)")  # fmt: skip
-        (stage / "holes.csv").write_bytes(csv_bytes(list(holes.names), holes.columns(), "holes"))
-        rows = [entries[i] for i in sorted(entries)]  # the order of the hole table
-        manifest = {
-            "format": "dmpctl.manifest",
-            "version": 1,
-            "model": {"path": str(model_path), "sha256": sha256_file(model_path)},
-            "space": model.space,
-            "peg": model.peg,
-            "joint_names": names,
-            "dt": float(t[1] - t[0]),
-            "taught_goal": model.taught.goal_position.tolist(),
-            "goal_rotation": model.goal_rotation(options.goal_orientation).tolist(),
-            "q_start": q_start if q_start is not None else _taught_q(model),
-            "force_profile": "force.csv" if plan.force is not None else None,
-            "trajectory_format": options.format,
-            "holes_file": "holes.csv",
-            "trajectories": rows,
-            "refused": refused,
-            "unreachable": plan.unreachable,
-            "notes": notes,
-            "settings": {
-                "goal_orientation": options.goal_orientation,
-                "tau": float(t[-1]),
-                "radii_mm": options.radii_mm,
-                "per_circle": options.per_circle,
-                "holes_file": str(options.holes_file) if options.holes_file else None,
-                "yaw_spread_deg": options.yaw_spread_deg,
-                "seed": options.seed,
-                "turn_with_hole": options.turn_with_hole,
-            },
-            "provenance": _provenance(options),
-        }
-        if field is not None:
-            manifest["corrections"] = {"runs": [str(r) for r in options.corrections], **field.summary()}
-        # a bug guard on the structure (every entry is made by the same code: a few of each list suffice; a
-        # 1000-hole manifest took 0.5 s to validate whole); readers validate every entry
-        sample = {
-            k: v[:3] if k in ("trajectories", "refused", "unreachable") else v for k, v in manifest.items()
-        }
-        validate_document(sample, "manifest", stage / "manifest.json")
-        (stage / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-        figures = []
-        if options.plots and figure_paths:
-            from dmpctl.report.figures import plot_generated
+    return plan, field, corrected
 
-            shown = sorted(figure_paths)
-            of = f"{len(shown)} of {len(rows)}" if len(shown) < len(rows) else f"{len(rows)}"
-            approach = None
+
+@dataclass
+class _Made:
+    """What the trajectories' pass wrote: manifest entries by hole index, refusals, the figure's paths and the
+    first kept trajectory's start."""
+
+    entries: dict[int, dict[str, Any]]
+    refused: list[dict[str, Any]]
+    figure_paths: dict[int, tuple[np.ndarray, np.ndarray]]
+    q_start: list[float] | None
+
+
+def _write_trajectories(
+    stage: Path, plan, holes, robot, options: GenerateOptions, corrected: dict, reference, progress
+) -> _Made:
+    """Check every planned trajectory against the limits, write the kept ones (CSV per hole or one NPZ) and
+    measure each (goal error, off-axis, approach deviation)."""
+    from dmpctl.robot.limits import check_trajectory, passes_limits
+
+    t, P, names = plan.t, holes.positions, list(robot.joint_names)
+    task = progress.add_task("generate", total=len(holes)) if progress is not None else None
+    made = _Made(
+        {}, [], {}, None
+    )  # q_start: where every trajectory starts (the first kept one's first sample)
+    draw_every = max(1, int(np.ceil(len(holes) / FIGURE_HOLES)))
+    npz = NpzTrajectoryWriter(stage, t, names) if options.format == "npz" else None
+    for idx, Q, Qd in plan.chunks():
+        ok = passes_limits(t, Q, Qd, robot)
+        # what each trajectory aims at: the hole, or the hole moved by its correction (--corrections)
+        target = P[idx] + 0.001 * np.array(
+            [corrected.get(int(i), {}).get("correction_mm", np.zeros(3)) for i in idx]
+        ).reshape(len(idx), 3)
+        tool_end, deviation = final_approach(robot, Q, target)
+        if reference is not None:  # the approach against the demonstrated one carried to the target
+            window = reference.window(len(t))
+            approach = reference.deviation(tool_points(robot, Q[:, window]), target, len(t))
+        kept = []
+        for k, i in enumerate(idx):
+            hole_id = int(holes.hole_id[i])
+            if not ok[k]:
+                problems = check_trajectory(t, Q[k], Qd[k], robot)  # the reasons, one line each
+                made.refused.append({"hole_id": hole_id, "reason": problems[0], **holes.where(i)})
+                continue
+            kept.append(k)
+            if made.q_start is None:
+                made.q_start = Q[k, 0].tolist()
+            if npz is None:
+                name = f"hole_{hole_id}.csv"
+                (stage / name).write_bytes(hole_csv(t, Q[k], Qd[k], names))
+            else:
+                name = NPZ_FILE
+            made.entries[int(i)] = {
+                "hole_id": hole_id, **holes.where(i), "file": name, "samples": len(t),
+                "duration_s": float(t[-1]), "max_speed_rad_s": float(np.abs(Qd[k]).max()),
+                "goal_error_m": float(np.linalg.norm(tool_end[k] - target[k])),
+                "axis_deviation_m": float(deviation[k]), "q_goal": Q[k, -1].tolist(),
+                **corrected.get(int(i), {}),
+            }  # fmt: skip
             if reference is not None:
-                window = reference.window(len(t))
-                approach = [
-                    (
-                        t[window],
-                        reference.deviation_curve(figure_paths[i][0][window], figure_paths[i][1], len(t)),
-                    )
-                    for i in shown
-                ]
-            figures.append(
-                plot_generated(
-                    stage / "generated.png",
-                    [figure_paths[i][0] for i in shown],
-                    t,
-                    holes.radius_mm[shown],
-                    P[shown],
-                    model.taught.goal_position,
-                    f"Generated trajectories per radius ({of} holes, {model.space}-space model)",
-                    approach,
-                )  # fmt: skip
-            )
-    summary = _summary(out_dir, holes, rows, refused, plan.unreachable, figures, notes)
-    return {**summary, "space": model.space, "scaling": model.settings.scaling, "format": options.format,
-            "peg": model.peg}  # fmt: skip
+                made.entries[int(i)]["approach_horizontal_m"] = float(approach[k, 0])
+                made.entries[int(i)]["approach_vertical_m"] = float(approach[k, 1])
+            if options.plots and i % draw_every == 0:
+                made.figure_paths[int(i)] = robot.fk_batch(Q[k])[0], target[k]
+        if npz is not None and kept:
+            npz.add(holes.hole_id[idx[kept]], Q[kept], Qd[kept])
+        if task is not None:
+            progress.advance(task, len(idx))
+    if npz is not None and made.entries:
+        npz.close()
+    return made
+
+
+def _write_manifest(
+    stage: Path, model: Model, model_path: Path, options: GenerateOptions, plan, field, made: _Made,
+    rows: list[dict[str, Any]], notes: list[str], robot,
+) -> None:  # fmt: skip
+    from dmpctl.io.files import sha256_file
+    from dmpctl.io.schema import validate_document
+
+    t = plan.t
+    manifest = {
+        "format": "dmpctl.manifest",
+        "version": 1,
+        "model": {"path": str(model_path), "sha256": sha256_file(model_path)},
+        "space": model.space,
+        "peg": model.peg,
+        "joint_names": list(robot.joint_names),
+        "dt": float(t[1] - t[0]),
+        "taught_goal": model.taught.goal_position.tolist(),
+        "goal_rotation": model.goal_rotation(options.goal_orientation).tolist(),
+        "q_start": made.q_start if made.q_start is not None else _taught_q(model),
+        "force_profile": "force.csv" if plan.force is not None else None,
+        "trajectory_format": options.format,
+        "holes_file": "holes.csv",
+        "trajectories": rows,
+        "refused": made.refused,
+        "unreachable": plan.unreachable,
+        "notes": notes,
+        "settings": {
+            "goal_orientation": options.goal_orientation,
+            "tau": float(t[-1]),
+            "radii_mm": options.radii_mm,
+            "per_circle": options.per_circle,
+            "holes_file": str(options.holes_file) if options.holes_file else None,
+            "yaw_spread_deg": options.yaw_spread_deg,
+            "seed": options.seed,
+            "turn_with_hole": options.turn_with_hole,
+        },
+        "provenance": _provenance(options),
+    }
+    if field is not None:
+        manifest["corrections"] = {"runs": [str(r) for r in options.corrections], **field.summary()}
+    # a bug guard on the structure (every entry is made by the same code: a few of each list suffice; a
+    # 1000-hole manifest took 0.5 s to validate whole); readers validate every entry
+    sample = {k: v[:3] if k in ("trajectories", "refused", "unreachable") else v for k, v in manifest.items()}
+    validate_document(sample, "manifest", stage / "manifest.json")
+    (stage / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+
+
+def _figure(
+    stage: Path, model: Model, t: np.ndarray, holes, figure_paths: dict, n_rows: int, reference
+) -> str:
+    from dmpctl.report.figures import plot_generated
+
+    shown = sorted(figure_paths)
+    of = f"{len(shown)} of {n_rows}" if len(shown) < n_rows else f"{n_rows}"
+    approach = None
+    if reference is not None:
+        window = reference.window(len(t))
+        approach = [
+            (t[window], reference.deviation_curve(figure_paths[i][0][window], figure_paths[i][1], len(t)))
+            for i in shown
+        ]
+    return plot_generated(
+        stage / "generated.png",
+        [figure_paths[i][0] for i in shown],
+        t,
+        holes.radius_mm[shown],
+        holes.positions[shown],
+        model.taught.goal_position,
+        f"Generated trajectories per radius ({of} holes, {model.space}-space model)",
+        approach,
+    )
 
 
 def _taught_q(model) -> list[float]:
