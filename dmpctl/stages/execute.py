@@ -115,33 +115,61 @@ def taught_hole_true(errors: SimErrors) -> np.ndarray:
     return rim + errors.hole_offset(rim)
 
 
-#: How far the trajectories' taught goal may lie from the simulated cell's taught hole [m]: the simulated robot's
-#: calibration error moves a nominal reading by up to ~2 cm (18 mm over robots 0-9); further away the goal was
-#: taught at another hole than the one the cell has.
-MAX_CELL_OFFSET_M = 0.05
+def cell_reading(errors: SimErrors, below_rim_m: float = 0.0) -> np.ndarray:
+    """The nominal reading [m, base frame] of the point ``below_rim_m`` under the rim centre of the simulated
+    cell's taught hole: the simulated robot's tip put there, tool down, read by the nominal model's forward
+    kinematics, as ``record --sim`` and ``convert`` read a demonstration that ends there."""
+    from dmpctl.robot.model import RobotModel
+    from dmpctl.sim.scene import Scene, solve_tip_ik
+
+    point = taught_hole_true(errors) - np.array([0.0, 0.0, float(below_rim_m)])
+    q = solve_tip_ik(Scene(errors), point, scenario.TOOL_DOWN)
+    return np.asarray(RobotModel.load().fk(q)[0], dtype=float)
 
 
-def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], taught_rim: np.ndarray) -> None:
+def taught_offset(goal: np.ndarray, errors: SimErrors) -> tuple[float, float, float]:
+    """Where a taught goal lies from the simulated cell's taught hole, as the nominal model reads both [m]:
+    (distance from the hole's axis at the goal's depth, height above the rim, height above the bottom)."""
+    goal = np.asarray(goal, dtype=float)
+    rim, bottom = cell_reading(errors), cell_reading(errors, scenario.HOLE_DEPTH)
+    depth = float(np.clip(rim[2] - goal[2], 0.0, scenario.HOLE_DEPTH))
+    axis = cell_reading(errors, depth)  # the reading's tilt matters over the hole's depth
+    return float(np.hypot(*(goal[:2] - axis[:2]))), float(goal[2] - rim[2]), float(goal[2] - bottom[2])
+
+
+def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], errors: SimErrors, peg: str) -> None:
     """Refuse trajectories taught at a hole the simulated cell does not have (DataError naming the manifest).
 
-    The cell's block stands at its own taught hole (``record --sim``); the grid is placed relative to it. A
-    recording made elsewhere (another robot, another table) would otherwise run every episode in the air or
-    into the block and report it as a plain miss.
+    The cell's block stands at its own taught hole and the grid is placed relative to it. What the
+    trajectories know of their taught hole is its nominal reading (the manifest's ``taught_goal``); the
+    simulated robot is not the nominal one, so the goal is compared with the nominal reading of this cell's
+    hole (:func:`cell_reading`; the robot's calibration error cancels at the taught hole, where the
+    trajectories return to the demonstrated joints), not with the true rim. What passes is what the cell can
+    capture: beside the hole's axis by at most the peg's clearance plus the chamfers
+    (:attr:`dmpctl.pegs.Peg.capture_m`, 1.9 mm), and neither above the rim nor below the hole's bottom by
+    more than that. Further off, every episode starts its insertion on the block (or in the air) and ends at
+    the force guard: a miss that says nothing about the strategies.
     """
-    goal = np.asarray(manifest["taught_goal"], dtype=float)
-    rim = np.asarray(taught_rim, dtype=float)
-    lateral = float(np.hypot(*(goal[:2] - rim[:2])))
-    above = float(goal[2] - rim[2])  # the taught goal lies in the hole: 0 to HOLE_DEPTH below the rim
-    if (
-        lateral > MAX_CELL_OFFSET_M
-        or not -scenario.HOLE_DEPTH - MAX_CELL_OFFSET_M <= above <= MAX_CELL_OFFSET_M
-    ):
-        raise DataError(
-            traj_dir / "manifest.json",
-            f"taught goal {np.round(goal, 3).tolist()} m is {lateral * 1000:.0f} mm beside and {above * 1000:+.0f} mm "
-            f"above the simulated cell's taught hole (rim {np.round(rim, 3).tolist()} m): the sim can only execute "
-            "demonstrations taught in its cell (dmpctl record --sim)",
-        )
+    from dmpctl.pegs import peg as peg_of
+
+    capture = peg_of(peg).capture_m
+    beside, above_rim, above_bottom = taught_offset(np.asarray(manifest["taught_goal"], dtype=float), errors)
+    if beside <= capture and above_rim <= capture and above_bottom >= -capture:
+        return
+    if above_rim > 0:
+        height = f"{above_rim * 1000:.1f} mm above its rim"
+    elif above_bottom < 0:
+        height = f"{-above_bottom * 1000:.1f} mm below its bottom"
+    else:
+        height = f"{-above_rim * 1000:.1f} mm below its rim"
+    raise DataError(
+        traj_dir / "manifest.json",
+        f"taught {beside * 1000:.1f} mm beside the simulated cell's taught hole and {height} (robot seed "
+        f"{errors.seed}, as the nominal model reads it); the cell captures a {peg} peg only within "
+        f"{capture * 1000:.1f} mm (clearance + chamfers): these trajectories were taught elsewhere; record the "
+        "demonstrations in the cell (dmpctl record --sim, with the same --robot-seed as execute) or run them on "
+        "the robot they were taught on",
+    )
 
 
 def plan_jobs(
@@ -227,7 +255,7 @@ def prepare_sim(
     except ValueError as exc:
         raise DataError(traj_dir / "manifest.json", str(exc)) from None
     errors = errors if errors is not None else SimErrors(seed=int(seed))
-    check_taught_in_cell(traj_dir, manifest, taught_hole_true(errors))
+    check_taught_in_cell(traj_dir, manifest, errors, peg)
     force = None
     if any(registry.module(name).NEEDS_WRENCH for name in chosen):
         force = ForceProfile(*generated.read_force(traj_dir, manifest))

@@ -10,6 +10,7 @@ would give.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import mujoco
@@ -231,14 +232,56 @@ def test_trajectories_taught_at_another_hole_are_refused(tmp_path, robot):
     hole = {"hole_id": 1, "radius_mm": 0.0, "angle_deg": 0.0, "x": 0.35, "y": -0.35, "z": 0.08,
             "file": "hole_1.csv", "samples": len(traj), "duration_s": 1.0}  # fmt: skip
     d = write_sim_generate_dir(tmp_path / "holes", [hole], {"hole_1.csv": traj}, goal, scenario.TOOL_DOWN)
-    with pytest.raises(DataError, match=r"manifest.json: taught goal .* 36\d mm beside .* record --sim"):
+    with pytest.raises(DataError, match=r"manifest.json: taught 36\d\.\d mm beside .*dmpctl record --sim"):
         execute_sim(d, tmp_path / "runs", strategy="positional", workers=1)
     assert not (tmp_path / "runs").exists()
 
 
-def test_the_cell_accepts_its_own_taught_hole_within_the_calibration_error():
-    from dmpctl.stages.execute import check_taught_in_cell
+def test_the_cell_accepts_what_its_hole_captures_and_refuses_more():
+    """The threshold is the peg's capture (clearance + chamfers, 1.9 mm) from the nominal reading of the cell's
+    own hole, on a mis-calibrated robot (seed 5: its reading is ~14 mm from the true rim) as on an ideal one."""
+    from dmpctl.errors import DataError
+    from dmpctl.pegs import peg
+    from dmpctl.stages.execute import cell_reading, check_taught_in_cell
 
-    rim = taught_hole_true(SimErrors(seed=0))
-    for offset in ([0.02, 0.0, -0.03], [0.0, -0.03, -0.045], [0.0, 0.0, 0.0]):
-        check_taught_in_cell(Path("m"), {"taught_goal": list(rim + offset)}, rim)  # no error
+    capture = peg("round").capture_m
+    assert capture == pytest.approx(0.0019)
+    for errors in (SimErrors(seed=5), SimErrors.none()):
+        seated = bottom = cell_reading(errors, scenario.HOLE_DEPTH)  # the simulated teacher seats the peg
+        rim = cell_reading(errors)
+        for ok in (seated, seated + [capture - 1e-4, 0, 0], seated + [0, -(capture - 1e-4), 0], rim,
+                   rim + [0, 0, capture - 1e-4], bottom - [0, 0, capture - 1e-4]):  # fmt: skip
+            check_taught_in_cell(Path("m"), {"taught_goal": list(ok)}, errors, "round")  # no error
+        for bad, where in ((seated + [capture + 2e-4, 0, 0], "2.1 mm beside"),
+                           (seated + [0, capture + 2e-4, 0], "2.1 mm beside"),
+                           (rim + [0, 0, capture + 2e-4], "2.1 mm above its rim"),
+                           (bottom - [0, 0, capture + 2e-4], "2.1 mm below its bottom")):  # fmt: skip
+            with pytest.raises(DataError, match=rf"^m/manifest.json: taught .*{where} .*captures a round peg only "
+                               r"within 1.9 mm .*dmpctl record --sim"):  # fmt: skip
+                check_taught_in_cell(Path("m"), {"taught_goal": list(bad)}, errors, "round")
+    # the reading of a mis-calibrated robot's hole is far from its true rim: comparing the taught goal with the
+    # rim would refuse every recording made on that robot in its own cell
+    assert np.hypot(*(cell_reading(SimErrors(seed=5))[:2] - taught_hole_true(SimErrors(seed=5))[:2])) > 0.01
+
+
+def test_the_fixture_demonstrations_are_refused_in_one_line(tmp_path):
+    """The committed fixture demonstrations (taught at the nominal hole, not in the simulated cell) fitted and
+    generated ran 40 episodes to the force guard (0/40 in issue 21, nothing said why); now one line, exit 1, naming
+    the offset (5.4 mm on robot 0) and what to do, and nothing written."""
+    from helpers.cli import DEMOS, run_cli
+
+    assert len(DEMOS) == 8
+    assert run_cli("convert", *DEMOS, "--out", tmp_path / "task")[0] == 0
+    assert (
+        run_cli("fit", *sorted((tmp_path / "task").glob("*.csv")), "--out", tmp_path / "model.json")[0] == 0
+    )
+    assert run_cli("generate", tmp_path / "model.json", "--out", tmp_path / "holes", "--no-plots")[0] == 0
+    code, out, err = run_cli("execute", tmp_path / "holes", "--driver", "sim", "--out", tmp_path / "runs")
+    assert code == 1 and out == ""
+    assert len(err.strip().splitlines()) == 1, err
+    assert re.search(
+        r"manifest.json: taught 5\.\d mm beside the simulated cell's taught hole and 18\.\d mm below its rim "
+        r"\(robot seed 0.*captures a round peg only within 1\.9 mm.*dmpctl record --sim",
+        err,
+    ), err
+    assert not (tmp_path / "runs").exists()
