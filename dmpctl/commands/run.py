@@ -116,6 +116,11 @@ TASK_DEPTH_MM = 30.0
 DEFAULT_SIM_STRATEGIES = "positional,hybrid,search"
 
 
+def _debug() -> bool:
+    """``dmpctl --debug``: the robot library's own console lines are shown too."""
+    return bool(click.get_current_context().find_root().params.get("debug"))
+
+
 def _strategies(text: str | None, driver: str) -> tuple[str, ...]:
     from dmpctl.control.strategies import parse
 
@@ -294,6 +299,7 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
                 traj_dir, host, out_dir, strategy=",".join(chosen), settings=settings(), force_limit_n=force_limit,
                 approach=approach, dry_run=dry_run, resume=resume, holes=holes, wrench=wrench, progress=progress,
                 task_depth_m=insert_depth / 1000.0, iterations=iterations, log=lambda m: click.echo(m, err=True),
+                debug=_debug(),
             )  # fmt: skip
         else:
             if out_dir is None:

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from dmpctl.drivers import console
 from dmpctl.drivers.base import DriverState
 from dmpctl.errors import DmpctlError
 
@@ -254,8 +255,18 @@ class RTDEDriver:
 
     # --- health ----------------------------------------------------------------------------------------
     def _fault(self, message: str) -> RobotFault:
-        self.stop()
+        """Stop, and the fault's one line; a stop the controller did not confirm is said in that line."""
+        unconfirmed = self.stop(quiet=True)
+        if unconfirmed:
+            message += (
+                f" ({' and '.join(unconfirmed)} not confirmed by the controller within {STOP_TIMEOUT_S:g} s)"
+            )
         return RobotFault(message)
+
+    def _connected(self) -> bool:
+        with contextlib.suppress(Exception):
+            return bool(self._rcv.isConnected() and self._ctl.isConnected())
+        return False
 
     def check(self) -> None:
         """Raise RobotFault if the connection is gone, the stream stalled or the control script stopped."""
@@ -371,17 +382,28 @@ class RTDEDriver:
         _sleep_until(end)
         self._tick_start = end
 
-    def stop(self) -> None:
-        """``servoStop`` then ``stopScript``, each bounded in time; safe to call more than once."""
+    def stop(self, quiet: bool = False) -> list[str]:
+        """``servoStop`` then ``stopScript``, each bounded in time; safe to call more than once. Returns the
+        commands the controller did not confirm, each also a warning unless ``quiet`` or the connection is
+        gone (then no answer is what the fault's own line already says: the warning goes to the library's
+        log, :mod:`dmpctl.drivers.console`)."""
         if self._stopped or self._ctl is None:
-            return
+            return []
         self._stopped = True
         self._q_cmd = None
         ctl = self._ctl
+        lost = not self._connected()
+        unconfirmed = []
         for name, call in (("servoStop", ctl.servoStop), ("stopScript", ctl.stopScript)):
             done, _ = _bounded(call, STOP_TIMEOUT_S)
             if not done:
-                self._say(f"warning: {name} not confirmed by the controller within {STOP_TIMEOUT_S:g} s")
+                unconfirmed.append(name)
+                warning = f"warning: {name} not confirmed by the controller within {STOP_TIMEOUT_S:g} s"
+                if lost:
+                    console.note(warning, self._say)
+                elif not quiet:
+                    self._say(warning)
+        return [] if lost else unconfirmed
 
     def close(self) -> None:
         """Stop (if not yet), then disconnect everything (bounded in time)."""

@@ -29,7 +29,8 @@ Anything that stops the robot ends the run with :class:`~dmpctl.drivers.rtde.Rob
 the cause, exit 1; every stop path ran servoStop and stopScript): a stop of the loop (force limit, a limit,
 a protective stop of the controller, a search that found nothing — that episode's log is written, it is a
 result) or a fault of the driver (connection lost, stream stalled, script stopped — that episode has no
-log). The logs of finished episodes stay; ``resume=True`` skips every hole × strategy whose (last) log
+log). ur_rtde's own console lines go to ``OUT/ur_rtde.log`` (:mod:`dmpctl.drivers.console`), not between
+dmpctl's. The logs of finished episodes stay; ``resume=True`` skips every hole × strategy whose (last) log
 exists; a hole whose attempts were interrupted starts its learning again at attempt 1 (the learned term
 lives in the strategy object, not in the logs). ``dry_run=True`` connects to nothing.
 """
@@ -45,7 +46,8 @@ from dmpctl import scenario
 from dmpctl.control import strategies as registry
 from dmpctl.control.loop import DEFAULT_FORCE_LIMIT_N, DEFAULT_START_TOL_RAD
 from dmpctl.control.plan import ForceProfile, JointTrajectory, Plan
-from dmpctl.drivers.rtde import RobotFault, one_line
+from dmpctl.drivers.console import LOG_NAME, LibraryConsole
+from dmpctl.drivers.rtde import RobotFault, calls_in_flight, one_line
 from dmpctl.episodes.layer import (
     Episode,
     Job,
@@ -200,13 +202,15 @@ def execute_rtde(
     progress: Progress | None = None,
     modules: tuple[Any, Any, Any] | None = None,
     log: Callable[[str], None] | None = None,
+    debug: bool = False,
 ) -> list[dict[str, Any]]:
     """Run the selected holes with the chosen strategies on the UR at ``host``; one row per episode.
 
     ``settings``: the strategies' (:func:`dmpctl.episodes.settings.strategy_settings`, the same as the
     simulation's; default: its defaults); the search's depth is ``task_depth_m``, how far below the rim the
     trajectories end (the rim estimate, the search's surface height, the depth criterion: module docstring).
-    ``iterations``: attempts per hole of an iterative strategy (ILC).
+    ``iterations``: attempts per hole of an iterative strategy (ILC). What ur_rtde prints goes to
+    ``OUT/ur_rtde.log`` (:mod:`dmpctl.drivers.console`), and with ``debug`` to stderr too.
     """
     say = log or (lambda _m: None)
     traj_dir = Path(traj_dir)
@@ -246,13 +250,15 @@ def execute_rtde(
         if task is not None and ep.record.outcome != "refused":
             progress.advance(task)
 
-    _run(pending, cell, strategies, keep, host, out_dir, rows, say)
+    with LibraryConsole(out_dir / LOG_NAME, echo=debug, in_flight=calls_in_flight) as library:
+        _run(pending, cell, strategies, keep, host, out_dir, rows, say, library)
     return rows
 
 
 def _run(pending: list[Job], cell: RobotCell, strategies: Strategies, keep: Callable[[Episode], None], host: str,
-         out_dir: Path, rows: list, say: Callable[[str], None]) -> None:  # fmt: skip
-    """The episodes on the robot; anything that stops it ends the run with one line (module docstring)."""
+         out_dir: Path, rows: list, say: Callable[[str], None], library: LibraryConsole) -> None:  # fmt: skip
+    """The episodes on the robot; anything that stops it ends the run with one line (module docstring): the
+    cause, the library's own reason for a lost connection, the logs kept, where ur_rtde's lines went."""
     try:
         run_episodes(pending, cell, strategies, keep)
     except (RobotFault, RuntimeError) as exc:  # RuntimeError: ur_rtde lost the controller inside a call
@@ -261,8 +267,14 @@ def _run(pending: list[Job], cell: RobotCell, strategies: Strategies, keep: Call
         cell.stop()
         current = cell.current
         where = "" if not current or str(exc).startswith("hole ") else f"{current}: "
+        cause = library.cause()
+        reason = (
+            f" (ur_rtde: {cause})"
+            if cause and "lost the connection" in str(exc) and cause not in str(exc)
+            else ""
+        )
         kept = f"; {len(rows)} log(s) kept in {out_dir} (execute --resume continues)" if rows else ""
-        raise RobotFault(f"{where}{exc}{kept}") from None
+        raise RobotFault(f"{where}{exc}{reason}{kept}{library.where()}") from None
     except KeyboardInterrupt:
         say("interrupted: stopping the robot (servoStop, stopScript)")
         cell.stop()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -44,10 +45,20 @@ def run(*args: object) -> tuple[int, str, str]:
     return proc.returncode, proc.stdout, proc.stderr
 
 
+#: What dmpctl itself prints on stderr during a run; anything else on the console is a library's (ur_rtde's
+#: C++ lines go to the run's ur_rtde.log, dmpctl.drivers.console).
+DMPCTL_LINE = re.compile(
+    r"^(error: |warning: |hole \d+ \((positional|hybrid|search|ilc)\)|hybrid: |interrupted)"
+)
+
+
 def one_error_line(err: str, *needles: str) -> str:
     assert "Traceback" not in err
     errors = [line for line in err.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, err
+    assert all(DMPCTL_LINE.match(line) for line in err.splitlines()), err
+    # a stop the controller did not confirm is said in the fault's line (or, the connection gone, not at all)
+    assert not re.search(r"^warning: (servoStop|stopScript)", err, re.M), err
     for needle in needles:
         assert needle in errors[0], errors[0]
     return errors[0]
@@ -163,9 +174,12 @@ def test_controller_killed_mid_run_then_resume(gen, tmp_path):
         time.sleep(0.3)
         emu.kill()
         box["thread"].join(60)
-    code, _, err = box["result"]
-    assert code == 1
-    one_error_line(err, "hole 2", "lost the connection", "1 log(s) kept", "--resume")
+    code, out, err = box["result"]
+    assert code == 1 and out == ""  # ur_rtde's "Reconnecting..." (its stdout) included
+    one_error_line(err, "hole 2", "lost the connection", "(ur_rtde: End of file)", "1 log(s) kept", "--resume",
+                   f"ur_rtde's messages in {runs / 'ur_rtde.log'}")  # fmt: skip
+    library = (runs / "ur_rtde.log").read_text()
+    assert "RTDEControlInterface" in library and "Reconnecting..." in library, library
     assert (runs / "positional" / "hole_1.json").exists()
     assert not (runs / "positional" / "hole_2.json").exists()
     first = (runs / "positional" / "hole_1.json").read_bytes()
@@ -177,6 +191,30 @@ def test_controller_killed_mid_run_then_resume(gen, tmp_path):
     assert (runs / "positional" / "hole_1.json").read_bytes() == first
     assert "hole 1 (positional): already logged" in err
     assert (runs / "positional" / "hole_2.json").exists()
+
+
+@pytest.mark.realtime
+def test_debug_shows_the_library_lines_on_the_console(gen, tmp_path):
+    """dmpctl --debug: ur_rtde's own lines on stderr (prefixed), as well as in the run's log."""
+    runs = tmp_path / "runs"
+    with emulator(opt("q0", start_q(gen)), opt("hole", RIM)) as emu:
+        box = {}
+
+        def target() -> None:
+            box["result"] = run("--debug", "execute", gen, "--driver", "rtde", "--host", emu.host, "--holes", "1",
+                                "--out", runs, "--strategy", "positional", *DEPTH)  # fmt: skip
+
+        th = threading.Thread(target=target, daemon=True)
+        th.start()
+        emu.wait_for("servoj streaming", 30)
+        time.sleep(0.3)
+        emu.kill()
+        th.join(60)
+    code, _, err = box["result"]
+    assert code == 1
+    shown = [line for line in err.splitlines() if line.startswith("ur_rtde: ")]
+    assert any("RTDEControlInterface" in line for line in shown), err
+    assert all(line.removeprefix("ur_rtde: ") in (runs / "ur_rtde.log").read_text() for line in shown)
 
 
 @pytest.mark.realtime
