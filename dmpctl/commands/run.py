@@ -23,7 +23,8 @@ from dmpctl.progress import progress_bar
 Examples:
   dmpctl record --sim --demos 6 --seed 1 --out build/bags
   dmpctl record --rtde 192.168.1.10 --demos 3 --out bags/
-  dmpctl record --rtde 192.168.1.10 --demos 1 --duration 10 --out bags/"""
+  dmpctl record --rtde 192.168.1.10 --demos 1 --duration 10 --out bags/
+  dmpctl record --rtde 192.168.1.10 --wrench ft300:/dev/ttyUSB0 --demos 3 --out bags/"""
 )
 @click.option("--sim", "use_sim", is_flag=True, help="Record in the MuJoCo simulation (the default).")
 @click.option("--rtde", "host", default=None, metavar="HOST", help="Record a real UR over RTDE (teach mode).")
@@ -34,11 +35,15 @@ Examples:
     "--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
     help="rtde: end each demonstration after S seconds (for scripts; default: Enter or Ctrl-C ends it).",
 )  # fmt: skip
+@click.option(
+    "--wrench", default="rtde", show_default=True, metavar="rtde|ft300:DEVICE",
+    help="rtde: the force recorded (getActualTCPForce, or the Robotiq FT300 on its USB link, e.g. ft300:/dev/ttyUSB0).",
+)  # fmt: skip
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
 @peg_option
 @json_option
 @handle_errors
-def record(use_sim, host, demos, seed, robot_seed, duration, out_dir, peg, as_json):
+def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, peg, as_json):
     """Record demonstrations as ROS 2 bags (JointState + WrenchStamped, UR driver conventions).
 
     With --sim (default) a scripted teacher guides the simulated UR5 into the hole; with --rtde the arm is put
@@ -48,12 +53,20 @@ def record(use_sim, host, demos, seed, robot_seed, duration, out_dir, peg, as_js
         raise click.UsageError("choose one of --sim and --rtde")
     if duration is not None and not host:
         raise click.UsageError("--duration applies to --rtde (the simulated teacher ends by itself)")
+    if wrench != "rtde" and not host:
+        raise click.UsageError("--wrench applies to --rtde (the simulated cell has its own FT300)")
     with progress_bar(as_json) as progress:
         if host:
             from dmpctl.stages.record_rtde import record_rtde
 
             paths = record_rtde(
-                host, out_dir, demos=demos, duration_s=duration, log=lambda m: click.echo(m, err=True)
+                host,
+                out_dir,
+                demos=demos,
+                duration_s=duration,
+                wrench=wrench,
+                log=lambda m: click.echo(m, err=True),
+                debug=_debug(),
             )
             rows = [{"file": str(p)} for p in paths]
         else:

@@ -50,6 +50,11 @@ SCALE = np.array([1 / 100, 1 / 100, 1 / 100, 1 / 1000, 1 / 1000, 1 / 1000])
 #: No valid frame for this long and :meth:`FT300.latest` raises [s]: a backstop (the executor acts on the
 #: reading's age long before; module docstring).
 STALE_S = 1.0
+#: The sensor's stream period [s] (100 Hz).
+PERIOD_S = 0.01
+#: How long one frame takes on the line [s]: 16 bytes of 10 bits at 19200 bit/s. A frame was measured at
+#: least this long before its last byte arrives (the USB adapter adds its own latency, not modelled).
+TRANSMIT_S = FRAME_SIZE * 10 / BAUDRATE
 _VALUES = struct.Struct("<6h")
 
 
@@ -146,6 +151,7 @@ class FT300:
             raise DmpctlError(f"{device}: cannot open the FT300's serial port: {exc}") from None
         self._last: np.ndarray | None = None
         self._last_t = 0.0
+        self._kept: list[tuple[float, np.ndarray]] | None = None  # every frame, for take() (record)
         self.port.reset_input_buffer()
         self.port.write(start_stream_request())
         end = time.monotonic() + start_timeout_s
@@ -169,6 +175,10 @@ class FT300:
         frames = self.decoder.feed(data) if data else []
         if frames:
             self._last, self._last_t = frames[-1], self.clock()
+            if self._kept is not None:  # frames read together were sent one period apart, the last one first
+                n = len(frames)
+                for j, w in enumerate(frames):
+                    self._kept.append((self._last_t - TRANSMIT_S - (n - 1 - j) * PERIOD_S, w))
 
     def latest(self) -> np.ndarray:
         """The newest reading (fx fy fz [N], mx my mz [N·m]); RobotFault if the sensor went away."""
@@ -179,6 +189,21 @@ class FT300:
                 f"the FT300 on {self.device} sent no valid frame for {age * 1000:.0f} ms (unplugged?)"
             )
         return self._last.copy()
+
+    def take(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every valid frame read since the last call (the first call starts keeping them): when each was
+        measured on the host's clock (``clock``) [s], (N,), and its reading (N, 6), sensor frame.
+
+        A read that brings several frames (a host that read the port late) stamps them one stream period
+        apart before the last one's arrival, less its time on the line (:data:`TRANSMIT_S`). RobotFault if
+        the sensor went away, as :meth:`latest`.
+        """
+        if self._kept is None:
+            self._kept = []
+        self._poll()
+        kept, self._kept = self._kept, []
+        stamps = np.array([t for t, _ in kept], dtype=float)
+        return stamps, (np.array([w for _, w in kept], dtype=float) if kept else np.zeros((0, 6)))
 
     def age(self) -> float:
         """How long ago the newest valid frame was read [s] (as of the last :meth:`latest`)."""

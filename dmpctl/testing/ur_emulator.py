@@ -5,7 +5,7 @@ fixed: neither interface takes a port argument) and prints one line containing `
 
 * **29999** the dashboard server (line protocol: ``PolyscopeVersion``, ``is in remote control``,
   ``robotmode``, ``safetystatus``, ``programState``, ``stop``, ``play``, ``unlock protective stop``, …);
-* **30004** RTDE (:mod:`dmpctl.testing.rtde_wire`): protocol version, controller version, output and input
+* **30004** RTDE (:mod:`dmpctl.drivers.rtde_wire`): protocol version, controller version, output and input
   recipes, start/pause, output packages at each recipe's rate (the controller's 125 / 500 Hz at most),
   input packages written into the registers;
 * **30001–30003** the script ports: a program sent there replaces the running one; ur_rtde uploads its
@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dmpctl.testing import rtde_wire as wire
+from dmpctl.drivers import rtde_wire as wire
 from dmpctl.testing.ur_controller import Block, Controller, ScriptError
 
 DASHBOARD_PORT = 29999
@@ -401,6 +401,12 @@ def main(argv: list[str] | None = None) -> int:
         "--hole", default=None, help="x,y,z of a hole's rim centre [m, base frame]: adds the block"
     )
     ap.add_argument("--force-noise", type=float, default=0.1, help="wrench noise [N] per sample")
+    ap.add_argument(
+        "--hand-amplitude",
+        type=float,
+        default=0.2,
+        help="free drive: how far the hand swings the pan joint [rad]",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--local-control", action="store_true", help="the robot is not in remote control")
     ap.add_argument("--stall-after", type=float, default=None, help="freeze the RTDE stream S s after servoJ")
@@ -420,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     block = Block(_floats(args.hole, 3, "hole")) if args.hole else None
     ctl = Controller(
         RobotModel.load(), _floats(args.q0, 6, "q0"), eseries=args.eseries, block=block,
-        force_noise_n=args.force_noise, seed=args.seed,
+        force_noise_n=args.force_noise, seed=args.seed, hand_amplitude=args.hand_amplitude,
     )  # fmt: skip
 
     def say(text: str) -> None:

@@ -127,3 +127,29 @@ def test_no_stream_is_a_clear_error(tmp_path):
 
     with pytest.raises(DmpctlError, match="cannot open"):
         FT300(str(tmp_path / "ttyUSB9"))
+
+
+def test_take_keeps_every_frame_stamped_a_period_apart():
+    """record's read: every frame since the last take, none twice; frames that a late read brings together
+    are stamped one stream period apart, the newest its time on the line before the read."""
+    from dmpctl.drivers.ft300 import PERIOD_S, TRANSMIT_S
+
+    clock = Clock()
+    with FakeFT300(lambda t: W) as fake:
+        sensor = FT300(fake.path, clock=clock)
+        try:
+            t0, w0 = sensor.take()  # starts keeping: nothing kept before this call
+            assert w0.shape[1] == 6
+            time.sleep(0.1)  # ~10 frames wait in the pty, as for a host that reads late
+            fake.pause()
+            time.sleep(0.05)
+            clock.now += 1.0
+            stamps, frames = sensor.take()
+            assert 6 <= len(frames) <= 20
+            np.testing.assert_allclose(frames, np.tile(W, (len(frames), 1)), atol=0.006)
+            np.testing.assert_allclose(np.diff(stamps), PERIOD_S, atol=1e-12)
+            assert stamps[-1] == pytest.approx(clock.now - TRANSMIT_S)
+            again, rest = sensor.take()
+            assert len(again) == len(rest) == 0  # none twice
+        finally:
+            sensor.close()

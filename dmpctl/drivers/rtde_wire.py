@@ -1,4 +1,6 @@
-"""The RTDE wire format, controller side (UR's "Real-Time Data Exchange (RTDE) Guide", protocol version 2).
+"""The RTDE wire format (UR's "Real-Time Data Exchange (RTDE) Guide", protocol version 2), both sides of it:
+the controller emulator's (:mod:`dmpctl.testing.ur_emulator`) and the recorder's own output stream
+(:mod:`dmpctl.drivers.rtde_stream`).
 
 Every message is ``uint16 size`` (header included) ``uint8 type`` then the payload, big-endian. The types:
 ``V`` request protocol version (payload uint16; answer uint8 accepted), ``v`` get controller version
@@ -7,7 +9,7 @@ names; answer uint8 recipe id + comma-separated types, ``NOT_FOUND`` for unknown
 (names; answer id + types, ``IN_USE`` for a register another client writes), ``S``/``P`` start/pause (answer
 uint8 success), ``U`` a data package (uint8 recipe id + the recipe's fields in order), ``M`` a text message.
 
-:data:`VARIABLE_TYPES` lists the fields this emulator serves with the types the guide gives them.
+:data:`VARIABLE_TYPES` lists the fields the emulator serves with the types the guide gives them.
 """
 
 from __future__ import annotations
