@@ -192,7 +192,9 @@ def record_rtde(
             return _record_session(host, out_dir, demos, modules, input_fn, progress, max_duration_s, duration_s,
                                    prefix, device if kind == "ft300" else None, say)  # fmt: skip
         except RobotFault as exc:
-            raise RobotFault(f"{exc}{library.where()}") from None
+            lost, cause = f"lost the connection to the UR controller at {host}", library.cause()
+            text = str(exc).replace(lost, f"{lost} (ur_rtde: {cause})", 1) if cause else str(exc)
+            raise RobotFault(f"{text}{library.where()}") from None
 
 
 def _record_session(

@@ -123,7 +123,7 @@ def cpu_load(n: int = 2):
 def test_every_controller_package_is_recorded_on_a_loaded_host(tmp_path, eseries):
     """Two spinning processes on the host's cores, 2 s demonstrations: the bag holds every package the
     controller sent (consecutive controller cycles, none missing) and convert reports 0 gaps. Polling
-    ur_rtde's latest state from Python kept 48 of 64 packages under this load."""
+    ur_rtde's latest state from Python kept 236 of 250 (CB3) and 579 of 999 (e-series) under this load."""
     from dmpctl.robot.model import RobotModel
     from dmpctl.stages.convert import convert
 
@@ -229,3 +229,29 @@ def test_an_ft300_lost_mid_demo_ends_it_in_one_line_and_keeps_what_was_recorded(
     seconds = len(msgs[JOINT_TOPIC]) * 0.008
     assert 0.7 <= seconds <= 2.0, seconds  # up to the loss, ~1 s in
     assert len(msgs[FT300_TOPIC]) >= 60
+
+
+@pytest.mark.realtime
+def test_a_controller_lost_mid_demo_ends_it_in_one_line_and_keeps_the_bag(tmp_path):
+    """The controller killed while a demonstration records: exit 1, one dmpctl line naming the loss and the
+    bag kept (finalised, readable); ur_rtde's own lines are in the log, not on the console."""
+    with emulator() as emu:
+        proc = _record_cli("--rtde", emu.host, "--demos", 2, "--duration", 3, "--out", tmp_path / "bags")
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if "Recording demonstration 1/2" in line:
+                break
+        time.sleep(1.0)
+        emu.kill()
+        out, rest = proc.communicate(timeout=60)
+    err = "".join(lines) + rest
+    assert proc.returncode == 1 and out == ""
+    shown = [line for line in err.splitlines() if line.strip()]
+    assert all(line.startswith(("error: ", "warning: ", "Demonstration 1/2")) for line in shown), err
+    (error,) = [line for line in shown if line.startswith("error: ")]
+    assert f"recording from the UR at {emu.host} stopped: lost the connection" in error, error
+    assert "(ur_rtde: End of file)" in error and "kept" in error, error
+    assert "Reconnecting..." in (tmp_path / "bags" / "ur_rtde.log").read_text()
+    assert str(tmp_path / "bags" / "demo_001") in error
+    assert 0.7 <= len(_read(tmp_path / "bags" / "demo_001")[JOINT_TOPIC]) * 0.008 <= 2.0

@@ -94,9 +94,8 @@ def test_record_duration_then_convert_reads_the_emulated_motion(tmp_path):
     with emulator(opt("q0", q0)) as emu:
         code, out, err = run("record", "--rtde", emu.host, "--demos", "1", "--duration", "2", "--out", bags)
     assert code == 0, err
-    # record polls ur_rtde's latest sample from Python: on a loaded machine (the test suite on 2 shared cores)
-    # a stall of a few controller cycles can drop samples, which convert would rightly call a gap
-    code, _, err = run("convert", bags / "demo_001", "--out", task, "--max-gap", "0.25")
+    # every controller package is in the bag (record's own RTDE stream), so convert's default gap limit holds
+    code, _, err = run("convert", bags / "demo_001", "--out", task)
     assert code == 0, err
     (csv,) = sorted(task.glob("*.csv"))
     df = pd.read_csv(csv)
