@@ -154,15 +154,22 @@ def _record_cli(*args: object) -> subprocess.Popen:
 
 
 @pytest.mark.realtime
-def test_record_with_the_ft300_two_demos_on_one_clock(tmp_path):
+@pytest.mark.parametrize("eseries", [False, True], ids=["cb3-125hz", "eseries-500hz-loaded"])
+def test_record_with_the_ft300_two_demos_on_one_clock(tmp_path, eseries):
     """The issue's goal: record --rtde HOST --wrench ft300:PTY --demos 2 --duration 3, the arm still at each
     start: two bags with the FT300's tared wrench in its own frame at 100 Hz beside every joint package,
-    on one clock, and convert reads them with 0 gaps."""
+    on one clock, and convert reads them with 0 gaps; at 500 Hz with the host's two cores loaded too."""
     from dmpctl.robot.model import RobotModel
     from dmpctl.stages.convert import convert
 
     pytest.importorskip("serial")
-    with FakeFT300(_sensor) as ft, emulator("--hand-amplitude", "0") as emu:
+    period = 0.002 if eseries else 0.008
+    load = cpu_load() if eseries else contextlib.nullcontext()
+    with (
+        FakeFT300(_sensor) as ft,
+        emulator("--hand-amplitude", "0", *(["--eseries"] if eseries else [])) as emu,
+        load,
+    ):
         proc = _record_cli("--rtde", emu.host, "--wrench", f"ft300:{ft.path}", "--demos", 2, "--duration", 3,
                            "--out", tmp_path / "bags")  # fmt: skip
         out, err = proc.communicate(timeout=120)
@@ -173,7 +180,7 @@ def test_record_with_the_ft300_two_demos_on_one_clock(tmp_path):
     for bag in bags:
         msgs = _read(bag, FT300_TOPIC)
         joints, wrenches = msgs[JOINT_TOPIC], msgs[FT300_TOPIC]
-        assert len(joints) == round(3 / 0.008) + 1  # every controller package
+        assert len(joints) == round(3 / period) + 1  # every controller package
         assert 290 <= len(wrenches) <= 310  # the FT300's 100 Hz
         assert {m.header.frame_id for m in wrenches} == {FT300_FRAME}
         w = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x,
