@@ -263,12 +263,18 @@ Examples:
     help="rtde: the force source (getActualTCPForce, or the Robotiq FT300 on its USB link, e.g. ft300:/dev/ttyUSB0).",
 )  # fmt: skip
 @click.option("--resume", is_flag=True, help="rtde: skip the holes already logged in --out and run the rest.")
+@click.option(
+    "--hole-at-taught", is_flag=True,
+    help="sim: put the cell's taught hole where the trajectories were taught (--insert-depth below its rim) "
+         "instead of refusing trajectories taught elsewhere.",
+)  # fmt: skip
 @peg_option
 @json_option
 @handle_errors
 def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, robot_seed, phase_stop, rotational,
             iterations, search_pattern, search_radius, insert_depth, inject_text, host, approach, dry_run,
-            force_limit, force_reference, press, friction, ros1, wrench, resume, peg, as_json):  # fmt: skip
+            force_limit, force_reference, press, friction, ros1, wrench, resume, hole_at_taught, peg,
+            as_json):  # fmt: skip
     """Run generated trajectories through a robot driver and log every execution.
 
     sim: the MuJoCo UR5 inserts the peg at every hole with each strategy (true hole positions, calibration
@@ -280,6 +286,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
     _check_peg(traj_dir, peg)
     if inject_text and driver != "sim":
         raise click.BadParameter("faults are injected in the simulation only", param_hint="--inject")
+    if hole_at_taught and driver != "sim":
+        raise click.UsageError("--hole-at-taught places the simulated cell's hole (--driver sim)")
 
     def settings() -> dict[str, Any]:  # the same options mean the same on every cell
         from dmpctl.episodes.settings import strategy_settings
@@ -299,7 +307,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
             rows = execute_sim(
                 traj_dir, out_dir, strategy=chosen, workers=workers, errors=SimErrors(seed=robot_seed),
                 seed=seed, holes=holes, settings=settings(), iterations=iterations, inject=_injections(inject_text),
-                force_limit_n=force_limit, progress=progress, peg=peg,
+                force_limit_n=force_limit, progress=progress, peg=peg, hole_at_taught=hole_at_taught,
+                task_depth_m=insert_depth / 1000.0, log=lambda m: click.echo(m, err=True),
             )  # fmt: skip
         elif driver == "rtde":
             if host is None and not dry_run:

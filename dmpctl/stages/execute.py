@@ -77,6 +77,10 @@ class Config:
     strategies: Strategies
     inject: tuple[Injection, ...] = ()
     peg: str = DEFAULT_PEG
+    #: The true rim of the cell's taught hole [m] (default: :func:`taught_hole_true`; ``hole_at_taught``:
+    #: :func:`hole_at_taught_goal`).
+    taught_rim: tuple[float, float, float] | None = None
+    hole_at_taught: bool = False
 
 
 @dataclass(frozen=True)
@@ -167,9 +171,33 @@ def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], errors: SimEr
         f"taught {beside * 1000:.1f} mm beside the simulated cell's taught hole and {height} (robot seed "
         f"{errors.seed}, as the nominal model reads it); the cell captures a {peg} peg only within "
         f"{capture * 1000:.1f} mm (clearance + chamfers): these trajectories were taught elsewhere; record the "
-        "demonstrations in the cell (dmpctl record --sim, with the same --robot-seed as execute) or run them on "
-        "the robot they were taught on",
+        "demonstrations in the cell (dmpctl record --sim, with the same --robot-seed as execute), or put the "
+        "cell's hole where they were taught (execute --hole-at-taught)",
     )
+
+
+def hole_at_taught_goal(
+    traj_dir: Path, manifest: dict[str, Any], errors: SimErrors, depth_m: float
+) -> np.ndarray:
+    """``execute --hole-at-taught``: the true rim of a taught hole put where the trajectories were taught,
+    instead of the cell's own: ``depth_m`` (``--insert-depth``) above the simulated robot's peg tip at the
+    joints that put the nominal model's tool at the manifest's taught goal (its rotation, nominal IK)."""
+    from dmpctl.errors import UnreachableError
+    from dmpctl.robot.ik import ik
+    from dmpctl.robot.model import RobotModel
+    from dmpctl.sim.scene import Q_REF, Scene
+
+    goal = np.asarray(manifest["taught_goal"], dtype=float)
+    R = np.asarray(manifest.get("goal_rotation", scenario.TOOL_DOWN), dtype=float)
+    try:
+        q = ik(RobotModel.load(), goal, R, Q_REF)
+    except UnreachableError as exc:
+        raise DataError(
+            traj_dir / "manifest.json", f"taught goal out of the simulated UR5's reach: {exc}"
+        ) from None
+    scene = Scene(errors)
+    scene.set_joints(q)
+    return np.asarray(scene.peg_tip_base(), dtype=float) + np.array([0.0, 0.0, float(depth_m)])
 
 
 def plan_jobs(
@@ -234,6 +262,8 @@ def prepare_sim(
     inject: Sequence[Injection] = (),
     force_limit_n: float = SIM_FORCE_LIMIT_N,
     peg: str = DEFAULT_PEG,
+    hole_at_taught: bool = False,
+    task_depth_m: float = scenario.DEFAULT_TASK_DEPTH,
 ) -> SimRun:
     """Check every input of a simulated run and plan its jobs (arguments: :func:`execute_sim`): a bad file
     fails here, with its name, before the first episode."""
@@ -255,13 +285,18 @@ def prepare_sim(
     except ValueError as exc:
         raise DataError(traj_dir / "manifest.json", str(exc)) from None
     errors = errors if errors is not None else SimErrors(seed=int(seed))
-    check_taught_in_cell(traj_dir, manifest, errors, peg)
     force = None
     if any(registry.module(name).NEEDS_WRENCH for name in chosen):
         force = ForceProfile(*generated.read_force(traj_dir, manifest))
-    jobs = plan_jobs(traj_dir, manifest, chosen, holes, taught_hole_true(errors), force)
+    if hole_at_taught:
+        rim = hole_at_taught_goal(traj_dir, manifest, errors, task_depth_m)
+    else:
+        check_taught_in_cell(traj_dir, manifest, errors, peg)
+        rim = taught_hole_true(errors)
+    jobs = plan_jobs(traj_dir, manifest, chosen, holes, rim, force)
     strategies = Strategies(dict(settings or {}), int(iterations))
-    cfg = Config(errors, int(seed), float(force_limit_n), strategies, tuple(inject), peg)
+    cfg = Config(errors, int(seed), float(force_limit_n), strategies, tuple(inject), peg,
+                 tuple(float(v) for v in rim), bool(hole_at_taught))  # fmt: skip
     return SimRun(traj_dir, manifest, chosen, jobs, cfg)
 
 
@@ -313,7 +348,8 @@ def settings_document(run: SimRun) -> dict[str, Any]:
         "hybrid": _settings_doc(settings.get("hybrid", registry.module("hybrid").HybridSettings())),
         "iterations": int(cfg.strategies.iterations),
         "inject": [i._asdict() for i in cfg.inject],
-        "taught_hole_true": [float(v) for v in taught_hole_true(cfg.errors)],
+        "taught_hole_true": [float(v) for v in (cfg.taught_rim or taught_hole_true(cfg.errors))],
+        "hole_at_taught": cfg.hole_at_taught,
         "driver": "sim",
         "peg": cfg.peg,
     }
@@ -347,6 +383,9 @@ def execute_sim(
     force_limit_n: float = SIM_FORCE_LIMIT_N,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     peg: str = DEFAULT_PEG,
+    hole_at_taught: bool = False,
+    task_depth_m: float = scenario.DEFAULT_TASK_DEPTH,
+    log: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every selected hole with the chosen strategies in the simulator; one summary row per episode.
 
@@ -355,7 +394,9 @@ def execute_sim(
     simulated robot's error sources (default: :class:`SimErrors` with its default magnitudes and ``seed``);
     ``seed`` also seeds the sensor noise. ``iterations``: attempts per hole of an iterative strategy.
     ``inject``: faults. ``peg``: the cell's peg and hole; trajectories generated for another peg are refused
-    (DataError). The holes are turned by the manifest's ``yaw_deg``.
+    (DataError). The holes are turned by the manifest's ``yaw_deg``. Trajectories taught elsewhere than at
+    the cell's taught hole are refused (:func:`check_taught_in_cell`), unless ``hole_at_taught`` puts that
+    hole where they were taught (:func:`hole_at_taught_goal`, ``task_depth_m`` below its rim; ``log`` says so).
     ``workers``: processes (default: the number of cores; 1 runs in this process). Rows are in the order
     strategy, hole as in the manifest, iteration. Raises DataError for a bad manifest, trajectory or force
     file, ValueError for an unknown strategy or fault.
@@ -366,7 +407,12 @@ def execute_sim(
         if old:
             raise DataError(out_dir / name, f"already holds {len(old)} execution log(s); use another --out")
     run = prepare_sim(traj_dir, strategy, errors, seed, holes, settings=settings, iterations=iterations,
-                      inject=inject, force_limit_n=force_limit_n, peg=peg)  # fmt: skip
+                      inject=inject, force_limit_n=force_limit_n, peg=peg, hole_at_taught=hole_at_taught,
+                      task_depth_m=task_depth_m)  # fmt: skip
+    if hole_at_taught and log is not None:
+        rim = np.round(np.asarray(run.config.taught_rim) * 1000, 1).tolist()
+        log(f"--hole-at-taught: the simulated cell's taught hole is where these trajectories were taught (true rim "
+            f"{rim} mm, {task_depth_m * 1000:g} mm above their taught goal), not the cell's own")  # fmt: skip
     settings_doc = settings_document(run)
     mpath = run.traj_dir / "manifest.json"
     provenance = make_provenance(mpath)

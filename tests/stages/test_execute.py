@@ -285,3 +285,21 @@ def test_the_fixture_demonstrations_are_refused_in_one_line(tmp_path):
         err,
     ), err
     assert not (tmp_path / "runs").exists()
+    assert "execute --hole-at-taught" in err
+    # asked, the sim puts its taught hole where they were taught, and says so: hybrid inserts at 30 mm (8 of 8
+    # holes there measured; positional 7 of 8)
+    code, out, err = run_cli("execute", tmp_path / "holes", "--driver", "sim", "--strategy", "hybrid", "--holes", "1",
+                             "--hole-at-taught", "--out", tmp_path / "runs")  # fmt: skip
+    assert code == 0, err
+    assert "--hole-at-taught: the simulated cell's taught hole is where these trajectories were taught" in err
+    doc = read_json(tmp_path / "runs" / "hybrid" / "hole_1.json", "execlog")
+    assert doc["success"] and doc["settings"]["hole_at_taught"] is True
+    from dmpctl.stages.execute import hole_at_taught_goal
+
+    manifest = json.loads((tmp_path / "holes" / "manifest.json").read_text())
+    rim = hole_at_taught_goal(tmp_path, manifest, SimErrors(seed=0), scenario.DEFAULT_TASK_DEPTH)
+    np.testing.assert_allclose(doc["settings"]["taught_hole_true"], rim, atol=1e-12)
+    code, _, err = run_cli(
+        "execute", tmp_path / "holes", "--driver", "ros", "--hole-at-taught", "--out", tmp_path / "r"
+    )
+    assert code == 2 and "--hole-at-taught places the simulated cell's hole" in err

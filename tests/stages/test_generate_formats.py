@@ -90,8 +90,9 @@ def test_execute_and_export_read_the_npz(tmp_path, pipeline):
         assert (tmp_path / "ros_csv" / name).read_text() == (tmp_path / "ros_npz" / name).read_text()
     logs = {}
     for fmt in ("csv", "npz"):
+        # the fixtures were taught at the nominal hole, not in the simulated cell: run them where they were taught
         r = invoke("execute", tmp_path / fmt, "--driver", "sim", "--strategy", "positional", "--holes", "1",
-                   "--workers", "1", "--out", tmp_path / f"run_{fmt}", "--json")  # fmt: skip
+                   "--workers", "1", "--hole-at-taught", "--out", tmp_path / f"run_{fmt}", "--json")  # fmt: skip
         assert r.exit_code == 0, r.stderr
         logs[fmt] = pd.read_csv(next((tmp_path / f"run_{fmt}" / "positional").glob("hole_1*.csv")))
     pd.testing.assert_frame_equal(logs["csv"], logs["npz"])  # the same episode, bit for bit
