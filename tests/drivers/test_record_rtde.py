@@ -102,6 +102,12 @@ def test_record_rejects_bad_arguments(tmp_path):
         record_rtde("127.0.0.1", tmp_path, demos=0)
     with pytest.raises(DmpctlError, match="--duration"):
         record_rtde("127.0.0.1", tmp_path, duration_s=-1.0)
+    with pytest.raises(DmpctlError, match=r"--wrench must be rtde or ft300:DEVICE .* got 'ft300:'"):
+        record_rtde("127.0.0.1", tmp_path, wrench="ft300:")  # before anything is connected
+    from helpers.cli import run_cli
+
+    code, _, err = run_cli("record", "--sim", "--wrench", "ft300:/dev/ttyUSB0", "--out", tmp_path / "x")
+    assert code == 2 and "--wrench applies to --rtde" in err
 
 
 # --- every package, whatever the host's load (issue 21 item 2) ----------------------------------------------
