@@ -23,7 +23,8 @@ from dmpctl.progress import progress_bar
 Examples:
   dmpctl record --sim --demos 6 --seed 1 --out build/bags
   dmpctl record --rtde 192.168.1.10 --demos 3 --out bags/
-  dmpctl record --rtde 192.168.1.10 --demos 1 --duration 10 --out bags/"""
+  dmpctl record --rtde 192.168.1.10 --demos 1 --duration 10 --out bags/
+  dmpctl record --rtde 192.168.1.10 --wrench ft300:/dev/ttyUSB0 --demos 3 --out bags/"""
 )
 @click.option("--sim", "use_sim", is_flag=True, help="Record in the MuJoCo simulation (the default).")
 @click.option("--rtde", "host", default=None, metavar="HOST", help="Record a real UR over RTDE (teach mode).")
@@ -34,11 +35,15 @@ Examples:
     "--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
     help="rtde: end each demonstration after S seconds (for scripts; default: Enter or Ctrl-C ends it).",
 )  # fmt: skip
+@click.option(
+    "--wrench", default="rtde", show_default=True, metavar="rtde|ft300:DEVICE",
+    help="rtde: the force recorded (getActualTCPForce, or the Robotiq FT300 on its USB link, e.g. ft300:/dev/ttyUSB0).",
+)  # fmt: skip
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
 @peg_option
 @json_option
 @handle_errors
-def record(use_sim, host, demos, seed, robot_seed, duration, out_dir, peg, as_json):
+def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, peg, as_json):
     """Record demonstrations as ROS 2 bags (JointState + WrenchStamped, UR driver conventions).
 
     With --sim (default) a scripted teacher guides the simulated UR5 into the hole; with --rtde the arm is put
@@ -48,12 +53,20 @@ def record(use_sim, host, demos, seed, robot_seed, duration, out_dir, peg, as_js
         raise click.UsageError("choose one of --sim and --rtde")
     if duration is not None and not host:
         raise click.UsageError("--duration applies to --rtde (the simulated teacher ends by itself)")
+    if wrench != "rtde" and not host:
+        raise click.UsageError("--wrench applies to --rtde (the simulated cell has its own FT300)")
     with progress_bar(as_json) as progress:
         if host:
             from dmpctl.stages.record_rtde import record_rtde
 
             paths = record_rtde(
-                host, out_dir, demos=demos, duration_s=duration, log=lambda m: click.echo(m, err=True)
+                host,
+                out_dir,
+                demos=demos,
+                duration_s=duration,
+                wrench=wrench,
+                log=lambda m: click.echo(m, err=True),
+                debug=_debug(),
             )
             rows = [{"file": str(p)} for p in paths]
         else:
@@ -114,6 +127,11 @@ DRIVER_STRATEGIES = {"rtde": ("positional", "hybrid", "search", "ilc"), "ros": (
 TASK_DEPTH_MM = 30.0
 #: --strategy when none is given: the sim compares the three single-attempt strategies.
 DEFAULT_SIM_STRATEGIES = "positional,hybrid,search"
+
+
+def _debug() -> bool:
+    """``dmpctl --debug``: the robot library's own console lines are shown too."""
+    return bool(click.get_current_context().find_root().params.get("debug"))
 
 
 def _strategies(text: str | None, driver: str) -> tuple[str, ...]:
@@ -245,12 +263,18 @@ Examples:
     help="rtde: the force source (getActualTCPForce, or the Robotiq FT300 on its USB link, e.g. ft300:/dev/ttyUSB0).",
 )  # fmt: skip
 @click.option("--resume", is_flag=True, help="rtde: skip the holes already logged in --out and run the rest.")
+@click.option(
+    "--hole-at-taught", is_flag=True,
+    help="sim: put the cell's taught hole where the trajectories were taught (--insert-depth below its rim) "
+         "instead of refusing trajectories taught elsewhere.",
+)  # fmt: skip
 @peg_option
 @json_option
 @handle_errors
 def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, robot_seed, phase_stop, rotational,
             iterations, search_pattern, search_radius, insert_depth, inject_text, host, approach, dry_run,
-            force_limit, force_reference, press, friction, ros1, wrench, resume, peg, as_json):  # fmt: skip
+            force_limit, force_reference, press, friction, ros1, wrench, resume, hole_at_taught, peg,
+            as_json):  # fmt: skip
     """Run generated trajectories through a robot driver and log every execution.
 
     sim: the MuJoCo UR5 inserts the peg at every hole with each strategy (true hole positions, calibration
@@ -262,6 +286,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
     _check_peg(traj_dir, peg)
     if inject_text and driver != "sim":
         raise click.BadParameter("faults are injected in the simulation only", param_hint="--inject")
+    if hole_at_taught and driver != "sim":
+        raise click.UsageError("--hole-at-taught places the simulated cell's hole (--driver sim)")
 
     def settings() -> dict[str, Any]:  # the same options mean the same on every cell
         from dmpctl.episodes.settings import strategy_settings
@@ -281,7 +307,8 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
             rows = execute_sim(
                 traj_dir, out_dir, strategy=chosen, workers=workers, errors=SimErrors(seed=robot_seed),
                 seed=seed, holes=holes, settings=settings(), iterations=iterations, inject=_injections(inject_text),
-                force_limit_n=force_limit, progress=progress, peg=peg,
+                force_limit_n=force_limit, progress=progress, peg=peg, hole_at_taught=hole_at_taught,
+                task_depth_m=insert_depth / 1000.0, log=lambda m: click.echo(m, err=True),
             )  # fmt: skip
         elif driver == "rtde":
             if host is None and not dry_run:
@@ -294,6 +321,7 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
                 traj_dir, host, out_dir, strategy=",".join(chosen), settings=settings(), force_limit_n=force_limit,
                 approach=approach, dry_run=dry_run, resume=resume, holes=holes, wrench=wrench, progress=progress,
                 task_depth_m=insert_depth / 1000.0, iterations=iterations, log=lambda m: click.echo(m, err=True),
+                debug=_debug(),
             )  # fmt: skip
         else:
             if out_dir is None:
