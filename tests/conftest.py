@@ -20,12 +20,13 @@ def pytest_configure(config: pytest.Config) -> None:
 
 @pytest.fixture(scope="session")
 def pipeline(tmp_path_factory) -> dict[str, Path]:
-    """convert → fit → generate on the fixtures, through the CLI as a user runs it."""
+    """convert → fit --space joint (the thesis's chain) → generate on the fixtures, through the CLI as a user
+    runs it."""
     base = tmp_path_factory.mktemp("pipeline")
     task, model, holes = base / "task", base / "model.json", base / "holes"
     steps = (
         lambda: ("convert", *DEMOS, "--out", task),
-        lambda: ("fit", *sorted(task.glob("*.csv")), "--out", model),
+        lambda: ("fit", *sorted(task.glob("*.csv")), "--out", model, "--space", "joint"),
         lambda: ("generate", model, "--out", holes),
     )
     for make_args in steps:  # each step's inputs exist only once the step before has run

@@ -15,7 +15,7 @@ from dmpctl.commands.options import (
     robot_options,
 )
 from dmpctl.io.provenance import command_line
-from dmpctl.models import DEFAULT_SCALING, SPACES
+from dmpctl.models import DEFAULT_SCALING, DEFAULT_SPACE, SPACES
 from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 
@@ -112,9 +112,10 @@ Examples:
 @click.option(
     "--space",
     type=click.Choice(list(SPACES)),
-    default=SPACES[0],
+    default=DEFAULT_SPACE,
     show_default=True,
-    help="joint: the thesis chain (task-space fit → IK → joint-space fit); task: keep the model in task space; "
+    help="task: keep the model in task space, IK along each generated path (keeps the approach's shape at "
+    "every hole); joint: the thesis chain (task-space fit → IK → joint-space fit); "
     "raw: one DMP per CSV column; spd: a profile of SPD matrices.",
 )
 @click.option("--basis", default=None, type=click.IntRange(2, 1000), help="Basis functions per DOF.")

@@ -14,8 +14,13 @@ here, its name in :data:`SPACES` and its ``dmps`` entry in ``schemas/model.schem
 
 from __future__ import annotations
 
-#: The model spaces, in the order ``fit --space`` lists them (the first is the default).
+#: The model spaces, in the order ``fit --space`` lists them.
 SPACES = ("joint", "task", "raw", "spd")
+#: The default space of ``fit``: the task-space chain keeps the demonstrated approach's shape relative to every
+#: hole in all three axes (0 mm vertical warp, against up to 11 mm for the joint chain at 150 mm) and inserted
+#: more on 9 of 10 simulated robots (BENCHMARKS.md, "Defaults decided by study"). The thesis's chain is
+#: ``fit --space joint``.
+DEFAULT_SPACE = "task"
 #: The default forcing-term scaling of ``fit`` (docs/design/results.md, "The default that inserts"): ``none`` keeps the
 #: demonstrated final descent whatever the new goal; the thesis's ``g-y0`` is ``fit --scaling g-y0``.
 DEFAULT_SCALING = "none"

@@ -19,7 +19,7 @@ import numpy as np
 from dmpctl.errors import DataError
 from dmpctl.io.files import sha256_file
 from dmpctl.io.provenance import TOOL, utc_now
-from dmpctl.models import DEFAULT_SCALING, SPACES
+from dmpctl.models import DEFAULT_SCALING, DEFAULT_SPACE, SPACES
 from dmpctl.scenario import RATE_HZ
 
 #: Every generated trajectory is sampled at the robot's 100 Hz waypoint rate, whatever the demos' rate was.
@@ -30,7 +30,7 @@ DT = 1.0 / RATE_HZ
 class FitOptions:
     """What ``dmpctl fit`` was asked (``n_basis``/``method`` None: the formulation's defaults)."""
 
-    space: str = SPACES[0]
+    space: str = DEFAULT_SPACE
     n_basis: int | None = None
     scaling: str = DEFAULT_SCALING
     align: str = "stretch"

@@ -177,12 +177,14 @@ def test_hybrid_recovers_a_lateral_error_that_jams_position_control(robot, inser
 
 
 def test_force_profile_is_tracked_in_z(robot):
-    # press 15 mm into the flat top: with a 10 N reference the admittance settles where f_ext = f_ref + K_z x
+    # press 15 mm into the flat top: with a 10 N reference added to the spring's press (press="add") the
+    # admittance settles where f_ext = f_ref + K_z x (press="max": the test of the press modes below)
     traj = descent(robot, RIM[:2] + np.array([0.01, 0.0]), RIM[2] + 0.01, RIM[2] - 0.015, 1.5)
     drv = PointMassTool(robot, traj.q[0], RIM)
     profile = ForceProfile(np.array([0.0, 10.0]), np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]))
     g = AdmittanceGains()
-    log = run_hybrid(drv, traj, profile, robot, HybridSettings(gains=g), settle_s=3.0, force_limit_n=200.0)
+    settings = HybridSettings(gains=g, press="add")
+    log = run_hybrid(drv, traj, profile, robot, settings, settle_s=3.0, force_limit_n=200.0)
     assert log.outcome == "completed"
     fz, xz = log.wrench[-1, 2], log.offset[-1, 2]
     # steady state of M x'' + D x' + K x = (f - band) - f_ref

@@ -123,7 +123,9 @@ def test_execute_logs_and_evaluate_reports_each_holes_approach_deviation(tmp_pat
                  "--no-plots")  # fmt: skip
     assert gen.exit_code == 0, gen.output
     entries = read_json(tmp_path / "g" / "manifest.json", "manifest")["trajectories"]
-    run = invoke("execute", tmp_path / "g", "--strategy", "positional", "--out", tmp_path / "runs")
+    run = invoke(
+        "execute", tmp_path / "g", "--strategy", "positional", "--hole-at-taught", "--out", tmp_path / "runs"
+    )
     assert run.exit_code == 0, run.output
     for e in entries:
         logged = read_json(tmp_path / "runs" / "positional" / f"hole_{e['hole_id']}.json", "execlog")["hole"]
@@ -144,3 +146,18 @@ def test_execute_logs_and_evaluate_reports_each_holes_approach_deviation(tmp_pat
     assert row["max_approach_xy_mm"] == max(1000 * e["approach_horizontal_m"] for e in entries)
     # opposite holes of the joint chain are warped to opposite sides: the signed largest is not the largest
     assert vertical[0] * vertical[1] < 0
+
+
+def test_the_default_chain_keeps_the_approach_within_half_a_millimetre_at_every_hole(tmp_path, pipeline):
+    """Issue 18's goal for the default generalisation: vertical warp <= 0.5 mm over the last 35 mm at every hole
+    of the thesis grid to 150 mm (the joint chain: millimetres, the test above)."""
+    model = tmp_path / "default.json"
+    fit = invoke("fit", *sorted(pipeline["task"].glob("*.csv")), "--out", model, "--no-plots")
+    assert fit.exit_code == 0, fit.output
+    assert json.loads(model.read_text())["space"] == "task"
+    gen = invoke("generate", model, "--out", tmp_path / "g", "--no-plots")
+    assert gen.exit_code == 0, gen.output
+    entries = read_json(tmp_path / "g" / "manifest.json", "manifest")["trajectories"]
+    assert len(entries) == 40 and max(e["radius_mm"] for e in entries) == 150.0
+    assert max(abs(e["approach_vertical_m"]) for e in entries) <= 0.5e-3
+    assert max(e["approach_horizontal_m"] for e in entries) <= 0.5e-3

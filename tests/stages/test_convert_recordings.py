@@ -76,7 +76,7 @@ def test_pose_demonstrations_fit_and_generate_without_joints(tmp_path):
     df = read_table(tmp_path / "task" / "mocap_0.csv", "taskspace")
     assert not any(j in df.columns for j in UR_JOINTS)
     tasks = sorted((tmp_path / "task").glob("*.csv"))
-    r = invoke("fit", *tasks, "--out", tmp_path / "joint.json", "--no-plots")
+    r = invoke("fit", *tasks, "--out", tmp_path / "joint.json", "--space", "joint", "--no-plots")
     assert r.exit_code == 1 and "--space task" in r.stderr  # the thesis chain needs joints: say so
     r = invoke("fit", *tasks, "--out", tmp_path / "m.json", "--space", "task", "--no-plots")
     assert r.exit_code == 0, r.output

@@ -69,8 +69,8 @@ def test_task_model_without_force_generates_without_profile_and_refuses_hybrid(t
     assert any("no force model" in n for n in summary["notes"])
     doc = json.loads((tmp_path / "m.json").read_text())
     assert "force" not in doc["dmps"] and {"task", "orientation"} <= set(doc["dmps"])
-    # the default joint chain needs joints: refused in one line, naming the file
-    r = run("fit", *tasks, "--out", tmp_path / "j.json")
+    # the thesis's joint chain needs joints: refused in one line, naming the file
+    r = run("fit", *tasks, "--out", tmp_path / "j.json", "--space", "joint")
     assert (
         r.exit_code == 1 and "needs joint positions" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     )
@@ -106,7 +106,7 @@ def test_joint_recordings_without_force_fit_the_joint_chain(tmp_path, source):
     assert r.exit_code == 0, r.stderr
     tasks = sorted((tmp_path / "task").glob("*.csv"))
     assert all(not set(FORCES) & set(read_table(p, "taskspace").columns) for p in tasks)
-    r = run("fit", *tasks, "--out", tmp_path / "m.json", "--json", "--no-plots")
+    r = run("fit", *tasks, "--out", tmp_path / "m.json", "--space", "joint", "--json", "--no-plots")
     assert r.exit_code == 0, r.stderr
     summary = json.loads(r.stdout)
     assert summary["force_model"] is False and [m["name"] for m in summary["models"]] == ["joint", "task"]

@@ -113,7 +113,7 @@ def test_execute_cli_refuses_what_a_driver_cannot_run_in_one_line(far, tmp_path)
     assert code == 2 and "unknown strategy 'spiral'" in err and not (tmp_path / "x").exists()
     code, out, err = run_cli("execute", str(far), "--inject", "sensor-melt@1", "--out", str(tmp_path / "y"))
     assert code == 2 and "KIND@SECONDS" in err
-    code, out, err = run_cli("execute", str(far), "--strategy", "hybrid", "--holes", "1", "--inject",
+    code, out, err = run_cli("execute", str(far), "--strategy", "hybrid", "--holes", "1", "--hole-at-taught", "--inject",
                              "protective-stop@1.5:1", "--out", str(tmp_path / "z"), "--json")  # fmt: skip
     assert code == 0, err
     (row,) = json.loads(out)["results"]
@@ -131,7 +131,8 @@ def test_ilc_learns_the_seats_height_so_its_trajectory_replays_onto_the_bottom_n
     g = goal + 0.002 * np.array([np.cos(np.deg2rad(30.0)), np.sin(np.deg2rad(30.0)), 0.0])
     hole = {"hole_id": 1, "radius_mm": 2.0, "angle_deg": 30.0, "x": float(g[0]), "y": float(g[1]),
             "z": float(g[2]), "file": "taught.csv", "samples": len(df), "duration_s": 4.0}  # fmt: skip
-    deep = write_sim_generate_dir(tmp_path / "holes", [hole], {"taught.csv": df}, goal, scenario.TOOL_DOWN)
+    seat = scenario.TAUGHT_HOLE_TOP - np.array([0.0, 0.0, scenario.HOLE_DEPTH])  # taught in the cell: seated
+    deep = write_sim_generate_dir(tmp_path / "holes", [hole], {"taught.csv": df}, seat, scenario.TOOL_DOWN)
     settings = {"search": SearchSettings(depth_m=depth)}
     (plain,) = execute_sim(
         deep, tmp_path / "pos", strategy="positional", workers=1, errors=ERRORS, settings=settings

@@ -66,6 +66,11 @@ PRESS_MODES = ("max", "add")
 #: Largest friction allowance accepted: beyond μ = 1 a lateral force as large as the press would be ignored,
 #: which no chamfer (45°: lateral = normal) could overcome.
 MAX_FRICTION = 1.0
+#: The default friction allowance μ: dry steel on aluminium slides at 0.3–0.6 (handbook values; the simulated
+#: cell's contact friction is 0.3), and the allowance has to stay below what a 45° chamfer produces laterally
+#: per newton of normal force, (1 − μ)/(1 + μ) = 0.54 at μ = 0.3, so the chamfer still moves the tool to the hole.
+#: Chosen by study (BENCHMARKS.md, "Defaults decided by study") against 0 together with ``press="max"``.
+DEFAULT_FRICTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -96,11 +101,12 @@ class HybridSettings:
     * ``press``: how the learned normal force meets the z spring's. ``"max"``: the tool presses with the larger
       of the two — the learned press is tracked only as far as the spring, held up by a surface the plan runs
       below, does not press already (the plan's own press and the learned one are not counted twice);
-      ``"add"``: the learned press on top of the spring's (the controller before issue 18).
+      ``"add"``: the learned press on top of the spring's (the controller before issue 18). Default ``"max"``
+      (BENCHMARKS.md, "Defaults decided by study").
     * ``friction``: lateral friction allowance μ: a lateral force up to μ times the normal force (the filtered
       fz pressing the tool up) is taken for the friction of a surface the tool slides on and does not move
       the tool; 0: none. Without it, sliding friction drags the laterally compliant tool backwards along its
-      path, past what the chamfer catches.
+      path, past what the chamfer catches. Default :data:`DEFAULT_FRICTION` (0.3, its reason there).
     """
 
     gains: AdmittanceGains = field(default_factory=default_gains)
@@ -115,8 +121,8 @@ class HybridSettings:
     settle_s: float = DEFAULT_SETTLE_S
     force_reference: str = "learned"
     rotational: RotationalGains | None = None
-    press: str = "add"
-    friction: float = 0.0
+    press: str = "max"
+    friction: float = DEFAULT_FRICTION
 
     def __post_init__(self) -> None:
         if self.force_reference not in ("learned", "zero"):
