@@ -103,16 +103,22 @@ nav:
           - stages.evaluate: reference/api/stages.evaluate.md
           - stages.sweep: reference/api/stages.sweep.md
           - stages.pipeline: reference/api/stages.pipeline.md
+          - stages.compare: reference/api/stages.compare.md
+          - episodes.layer: reference/api/episodes.layer.md
+          - episodes.sim_cell: reference/api/episodes.sim_cell.md
+          - episodes.robot_cell: reference/api/episodes.robot_cell.md
           - io.schema: reference/api/io.schema.md
           - io.tables: reference/api/io.tables.md
           - io.generated: reference/api/io.generated.md
-          - io.model: reference/api/io.model.md
+          - io.execlog: reference/api/io.execlog.md
+          - models.file: reference/api/models.file.md
+          - models.approach: reference/api/models.approach.md
           - io.bags: reference/api/io.bags.md
           - io.atomic: reference/api/io.atomic.md
           - sim.scene: reference/api/sim.scene.md
           - sim.errors: reference/api/sim.errors.md
           - sim.sensor: reference/api/sim.sensor.md
-          - sim.teacher: reference/api/sim.teacher.md
+          - control.teacher: reference/api/control.teacher.md
           - sim.insertion: reference/api/sim.insertion.md
           - stats: reference/api/stats.md
           - parallel: reference/api/parallel.md

@@ -2,7 +2,7 @@
 
 * ``reference/api/<module>.md``: one page per module listed under "Python API" in ``mkdocs.yml``'s nav, each
   a mkdocstrings directive for ``dmpctl.<module>``. The nav is the one list: a module renamed or moved is a
-  one-line change there (``reference/api/io.model.md`` → ``reference/api/models.io.md``).
+  one-line change there (``reference/api/io.model.md`` became ``reference/api/models.file.md``).
 * ``reference/formats.md``: the line ``<!-- schemas -->`` is replaced by one section per ``schemas/*.json``
   (title, description, the table rules of its ``x-dmpctl`` block and its fields), so the page says what the
   validators check.

@@ -126,6 +126,9 @@ def plot_generated(
         axes[2].set_xlabel("t [s]")
         axes[2].set_ylabel("z − demonstrated approach at the hole [mm]")
         axes[2].set_title("approach height against the demonstrated one (last 35 mm)")
+        low, high = axes[2].get_ylim()  # at least ±1 mm: a kept approach reads as the flat 0 it is
+        axes[2].set_ylim(min(low, -1.0), max(high, 1.0))
+        axes[2].ticklabel_format(axis="y", useOffset=False, style="plain")
         axes[2].grid(alpha=0.3)
         axes[2].legend(fontsize=8)
     fig.suptitle(title)
