@@ -263,8 +263,18 @@ def test_a_controller_lost_mid_demo_ends_it_in_one_line_and_keeps_the_bag(tmp_pa
     shown = [line for line in err.splitlines() if line.strip()]
     assert all(line.startswith(("error: ", "warning: ", "Demonstration 1/2")) for line in shown), err
     (error,) = [line for line in shown if line.startswith("error: ")]
-    assert f"recording from the UR at {emu.host} stopped: lost the connection" in error, error
-    assert "(ur_rtde: End of file)" in error and "kept" in error, error
-    assert "Reconnecting..." in (tmp_path / "bags" / "ur_rtde.log").read_text()
+    # which side notices first is a race (measured on a loaded host: either): ur_rtde's receive interface, or
+    # the recorder's own RTDE stream; each names the cause
+    lost = f"recording from the UR at {emu.host} stopped: lost the connection"
+    closed = (
+        f"recording from the UR at {emu.host} stopped: the controller at {emu.host} closed the RTDE stream"
+    )
+    assert lost in error or closed in error, error
+    assert "kept" in error, error
+    log = tmp_path / "bags" / "ur_rtde.log"
+    if lost in error:  # ur_rtde noticed: its reason is in the line and its own lines are in the log
+        assert "(ur_rtde: End of file)" in error and f"ur_rtde's messages in {log}" in error, error
+    if f"ur_rtde's messages in {log}" in error:
+        assert "RTDE" in log.read_text()
     assert str(tmp_path / "bags" / "demo_001") in error
     assert 0.7 <= len(_read(tmp_path / "bags" / "demo_001")[JOINT_TOPIC]) * 0.008 <= 2.0

@@ -178,7 +178,9 @@ def test_controller_killed_mid_run_then_resume(gen, tmp_path):
     one_error_line(err, "hole 2", "lost the connection", "(ur_rtde: End of file)", "1 log(s) kept", "--resume",
                    f"ur_rtde's messages in {runs / 'ur_rtde.log'}")  # fmt: skip
     library = (runs / "ur_rtde.log").read_text()
-    assert "RTDEControlInterface" in library and "Reconnecting..." in library, library
+    # its "Reconnecting..." (stdout) comes a moment later than the disconnect; on a loaded host the run may end
+    # first, so either of its reconnect lines counts
+    assert "RTDEControlInterface" in library and "reconnecting..." in library.lower(), library
     assert (runs / "positional" / "hole_1.json").exists()
     assert not (runs / "positional" / "hole_2.json").exists()
     first = (runs / "positional" / "hole_1.json").read_bytes()
