@@ -77,7 +77,9 @@ def write_learned(
         atomic_write_bytes(
             out_dir / name, generated.hole_csv(traj.t, traj.q, traj.qd, list(scenario.UR_JOINTS))
         )
-        entries.append({**e, "file": name, "samples": len(traj.t), "duration_s": float(traj.t[-1])})
+        # the plan's approach figures describe the plan, not the learned path: not carried over
+        kept = {k: v for k, v in e.items() if not k.startswith("approach_")}
+        entries.append({**kept, "file": name, "samples": len(traj.t), "duration_s": float(traj.t[-1])})
     force = manifest.get("force_profile")
     if force:
         atomic_write_text(out_dir / force, (traj_dir / force).read_text(encoding="utf-8"))

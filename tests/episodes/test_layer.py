@@ -13,6 +13,7 @@ import pytest
 
 from dmpctl.control.loop import Safety
 from dmpctl.control.plan import JointTrajectory, Plan
+from dmpctl.control.strategies.positional import Positional
 from dmpctl.drivers.base import DriverState
 from dmpctl.episodes.layer import Job, Strategies, Verdict, run_episodes, summary_row
 from dmpctl.episodes.sink import write_episode
@@ -147,3 +148,46 @@ def test_a_bad_log_is_one_line_naming_the_file(run, tmp_path):
         read_execlog(path)
     msg = str(info.value)
     assert "\n" not in msg and str(path) in msg and "reason" in msg
+
+
+class _Learner(Positional):
+    """An iterative strategy for the layer's test: position control that 'learns' nothing but counts."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lessons = 0
+
+    def learn(self, log, success: bool) -> dict:
+        self.lessons += 1
+        return {"error_mm": 0.0, "learned": bool(success)}
+
+    def learned(self) -> JointTrajectory:
+        return self.traj
+
+
+class _IterativeStrategies(Strategies):
+    def attempts(self, name: str) -> int:
+        return 3
+
+    def iterative(self, name: str) -> bool:
+        return True
+
+    def make(self, name: str):
+        return _Learner()
+
+
+class _FailingCell(ScriptedCell):
+    def judge(self, log) -> Verdict:
+        super().judge(log)
+        return Verdict(False, "missed", "scripted miss", 0.0, 0.003, CRITERIA)
+
+
+def test_an_iterative_strategy_hands_on_a_learned_trajectory_only_if_an_attempt_succeeded():
+    """Nothing is learned from failed attempts (ILC keeps its term), so a hole whose every attempt failed has
+    no learned trajectory to replay (before, its unlearned plan was written as 'learned')."""
+    for cell, expect in ((ScriptedCell([]), True), (_FailingCell([]), False)):
+        kept = []
+        run_episodes([_job(1)], cell, _IterativeStrategies({}), kept.append)
+        assert [ep.record.iteration for ep in kept] == [1, 2, 3]
+        assert all(ep.learned is None for ep in kept[:2])
+        assert (kept[-1].learned is not None) is expect
