@@ -88,3 +88,32 @@ def hybrid_options(func: Any) -> Any:
         "controller's.",
     )(func)  # fmt: skip
     return func
+
+
+def hole_diameter_option(func: Any) -> Any:
+    """--hole-diameter: the round hole's diameter in the simulated cell (the peg stays Ø 10.2 mm)."""
+    return click.option(
+        "--hole-diameter", "hole_diameter_mm", default=None, type=float, metavar="MM",
+        help="sim: the round hole's diameter [mm] (peg 10.2 mm; default 12, the thesis's: 1.8 mm diametral "
+        "clearance), built within 5 % of the radial clearance, down to 10.262 mm.",
+    )(func)  # fmt: skip
+
+
+def hole_diameter_m(hole_diameter_mm: float | None, peg: str) -> float | None:
+    """--hole-diameter in metres, checked before anything is written: with a square peg a usage error (exit
+    2); a hole the cell cannot build (not larger than the peg, absurd, too tight) one line and exit 1."""
+    if hole_diameter_mm is None:
+        return None
+    from dmpctl import pegs
+    from dmpctl.errors import DmpctlError
+
+    if pegs.peg(peg).name != "round":
+        raise click.UsageError(
+            f"--hole-diameter is the round hole's; the {peg} peg's hole is the lecture's 10.8 mm square"
+        )
+    d = float(hole_diameter_mm) / 1000.0
+    try:
+        pegs.check_hole_diameter(d, peg)
+    except ValueError as exc:
+        raise DmpctlError(str(exc)) from None
+    return d

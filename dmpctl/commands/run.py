@@ -11,6 +11,8 @@ from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
 from dmpctl.commands.options import (
     ROBOT_SEED_HELP,
     float_list,
+    hole_diameter_m,
+    hole_diameter_option,
     hybrid_options,
     peg_option,
 )
@@ -41,9 +43,10 @@ Examples:
 )  # fmt: skip
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
 @peg_option
+@hole_diameter_option
 @json_option
 @handle_errors
-def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, peg, as_json):
+def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, peg, hole_diameter_mm, as_json):
     """Record demonstrations as ROS 2 bags (JointState + WrenchStamped, UR driver conventions).
 
     With --sim (default) a scripted teacher guides the simulated UR5 into the hole; with --rtde the arm is put
@@ -55,6 +58,9 @@ def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, pe
         raise click.UsageError("--duration applies to --rtde (the simulated teacher ends by itself)")
     if wrench != "rtde" and not host:
         raise click.UsageError("--wrench applies to --rtde (the simulated cell has its own FT300)")
+    if hole_diameter_mm is not None and host:
+        raise click.UsageError("--hole-diameter applies to --sim (the simulated cell's hole)")
+    hole_diameter = hole_diameter_m(hole_diameter_mm, peg)
     with progress_bar(as_json) as progress:
         if host:
             from dmpctl.stages.record_rtde import record_rtde
@@ -74,8 +80,9 @@ def record(use_sim, host, demos, seed, robot_seed, duration, wrench, out_dir, pe
             from dmpctl.stages.record import record_sim
 
             rows = record_sim(
-                out_dir, demos=demos, seed=seed, errors=SimErrors(seed=robot_seed), progress=progress, peg=peg
-            )
+                out_dir, demos=demos, seed=seed, errors=SimErrors(seed=robot_seed), progress=progress, peg=peg,
+                hole_diameter=hole_diameter,
+            )  # fmt: skip
 
     def render(s: dict[str, Any]) -> None:
         table = Table(title=f"record → {out_dir}")
@@ -269,12 +276,13 @@ Examples:
          "instead of refusing trajectories taught elsewhere.",
 )  # fmt: skip
 @peg_option
+@hole_diameter_option
 @json_option
 @handle_errors
 def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, robot_seed, phase_stop, rotational,
             iterations, search_pattern, search_radius, insert_depth, inject_text, host, approach, dry_run,
             force_limit, force_reference, press, friction, ros1, wrench, resume, hole_at_taught, peg,
-            as_json):  # fmt: skip
+            hole_diameter_mm, as_json):  # fmt: skip
     """Run generated trajectories through a robot driver and log every execution.
 
     sim: the MuJoCo UR5 inserts the peg at every hole with each strategy (true hole positions, calibration
@@ -288,6 +296,9 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
         raise click.BadParameter("faults are injected in the simulation only", param_hint="--inject")
     if hole_at_taught and driver != "sim":
         raise click.UsageError("--hole-at-taught places the simulated cell's hole (--driver sim)")
+    if hole_diameter_mm is not None and driver != "sim":
+        raise click.UsageError("--hole-diameter is the simulated cell's hole (--driver sim)")
+    hole_diameter = hole_diameter_m(hole_diameter_mm, peg)
 
     def settings() -> dict[str, Any]:  # the same options mean the same on every cell
         from dmpctl.episodes.settings import strategy_settings
@@ -309,6 +320,7 @@ def execute(traj_dir, driver, strategy_text, out_dir, workers, hole_ids, seed, r
                 seed=seed, holes=holes, settings=settings(), iterations=iterations, inject=_injections(inject_text),
                 force_limit_n=force_limit, progress=progress, peg=peg, hole_at_taught=hole_at_taught,
                 task_depth_m=insert_depth / 1000.0, log=lambda m: click.echo(m, err=True),
+                hole_diameter=hole_diameter,
             )  # fmt: skip
         elif driver == "rtde":
             if host is None and not dry_run:

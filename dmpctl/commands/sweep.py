@@ -9,7 +9,7 @@ import click
 from click.core import ParameterSource
 
 from dmpctl.commands.group import cli, handle_errors, json_option, print_summary
-from dmpctl.commands.options import hybrid_options
+from dmpctl.commands.options import hole_diameter_option, hybrid_options
 from dmpctl.output import Table, console
 from dmpctl.progress import progress_bar
 
@@ -63,7 +63,7 @@ SETTING_OPTIONS = {
     "noise_seed": "noise_seed", "force_limit": "force_limit_n", "phase_stop": "phase_stop",
     "iterations": "iterations", "search_pattern": "search_pattern", "search_radius": "search_radius_mm",
     "peg": "peg", "yaw_spread": "yaw_spread_deg", "force_reference": "force_reference", "press": "press",
-    "friction": "friction",
+    "friction": "friction", "hole_diameter_mm": "hole_diameter_mm",
 }  # fmt: skip
 
 
@@ -119,6 +119,7 @@ Examples:
 @click.option("--yaw-spread", default=None, type=click.FloatRange(0.0, 180.0), metavar="DEG",
               help="generate --yaw-spread [deg] (seed 0: the same turned grid in every cell).")  # fmt: skip
 @hybrid_options
+@hole_diameter_option
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option("--backend", type=click.Choice(["process", "ray"]), default="process", show_default=True,
               help="process: a local process pool; ray: a Ray cluster (see --address).")  # fmt: skip
@@ -134,8 +135,8 @@ Examples:
 @handle_errors
 def sweep(robots, teachers, strategy, radii, per_circle, demos, space, basis, scaling, align, method, orientation,
           noise_seed, force_limit, phase_stop, iterations, search_pattern, search_radius, peg, yaw_spread,
-          force_reference, press, friction, out_dir, backend, address, workers, resume, no_report,
-          as_json):  # fmt: skip
+          force_reference, press, friction, hole_diameter_mm, out_dir, backend, address, workers, resume,
+          no_report, as_json):  # fmt: skip
     """A study: for every robot seed × teacher seed, record → convert → fit → generate, then execute every
     hole with every strategy; success per radius with Wilson 95 % intervals and McNemar's exact test between
     strategies. Options not given take the defaults of record, fit, generate and execute.
@@ -159,7 +160,7 @@ def sweep(robots, teachers, strategy, radii, per_circle, demos, space, basis, sc
               "noise_seed": noise_seed, "force_limit": force_limit, "phase_stop": phase_stop,
               "iterations": iterations, "search_pattern": search_pattern, "search_radius": search_radius,
               "peg": peg, "yaw_spread": yaw_spread, "force_reference": force_reference, "press": press,
-              "friction": friction}  # fmt: skip
+              "friction": friction, "hole_diameter_mm": hole_diameter_mm}  # fmt: skip
     # --resume: what is not given again comes from plan.json, and what is given must match it
     stored = read_plan(out_dir) if resume and (out_dir / "plan.json").exists() else None
     changes = {SETTING_OPTIONS[k]: values[k] for k in SETTING_OPTIONS

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from dmpctl.pegs import Peg
 from dmpctl.scenario import (
     INSERT_DEPTH,
     TAUGHT_HOLE_TOP,
@@ -295,6 +296,8 @@ class Demonstration:
     protective_stop: bool
     #: the peg and hole (:mod:`dmpctl.pegs`): the criterion's clearance is the peg's
     peg: str = "round"
+    #: the peg in the cell's hole (:func:`dmpctl.pegs.round_cell`; None: ``peg``'s own, the thesis's hole)
+    cell: Peg | None = None
 
     @property
     def duration(self) -> float:
@@ -312,12 +315,17 @@ class Demonstration:
     @property
     def inserted(self) -> bool:
         """Sim truth: inserted by the criterion execute uses (:func:`dmpctl.sim.insertion.judge`), no stop."""
-        return not self.protective_stop and judge(self.final_depth, self.final_lateral, self.peg) == INSERTED
+        return (
+            not self.protective_stop
+            and judge(self.final_depth, self.final_lateral, self.cell or self.peg) == INSERTED
+        )
 
     @property
     def seated(self) -> bool:
         """Sim truth: the peg ends on the bottom of the hole (:func:`dmpctl.sim.insertion.seated`)."""
-        return not self.protective_stop and seated(self.final_depth, self.final_lateral, self.peg)
+        return not self.protective_stop and seated(
+            self.final_depth, self.final_lateral, self.cell or self.peg
+        )
 
 
 def teach(
@@ -394,4 +402,5 @@ def teach(
         hand=hand,
         protective_stop=bool(driver.protective_stop),
         peg=peg,
+        cell=getattr(driver, "cell", None),
     )

@@ -70,7 +70,7 @@ class SimDriver:
     does not depend on the ones before it). ``hole`` is the rim centre the pipeline believes in (base frame);
     the true hole sits ``errors.hole_offset(hole)`` away. ``q0`` are the start joints (default: peg 100 mm
     above the taught hole, tool down). ``peg``: the round peg and hole of the thesis or the lecture's square
-    ones (:mod:`dmpctl.pegs`).
+    ones (:mod:`dmpctl.pegs`); ``hole_diameter`` [m]: the round hole's (None: the thesis's 12 mm).
     """
 
     dt: float = 0.01
@@ -84,12 +84,14 @@ class SimDriver:
         q0: np.ndarray | None = None,
         force_limit_n: float = FORCE_LIMIT_N,
         peg: str = DEFAULT_PEG,
+        hole_diameter: float | None = None,
     ) -> None:
         self.errors = errors if errors is not None else SimErrors.none()
         self.seed = int(seed)
         self.force_limit_n = float(force_limit_n)
-        self.scene = Scene(self.errors, peg)
+        self.scene = Scene(self.errors, peg, hole_diameter)
         self.peg = self.scene.peg
+        self.cell = self.scene.cell
         self.sensor = FtSensor(
             self.scene, self.errors.force_noise_n, self.errors.torque_noise_nm, bias=self.errors.sensor_bias()
         )

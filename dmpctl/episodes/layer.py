@@ -21,7 +21,7 @@ from dmpctl.control import strategies as registry
 from dmpctl.control.loop import ExecutionLog, Safety, execute
 from dmpctl.control.plan import JointTrajectory, Plan
 from dmpctl.drivers.base import DriverState
-from dmpctl.pegs import DEFAULT_PEG
+from dmpctl.pegs import DEFAULT_PEG, Peg
 from dmpctl.sim import insertion
 
 REASON_SUCCESS = "success"
@@ -64,6 +64,8 @@ class SimTruth:
     true_hole_yaw_deg: float
     sim_time_s: float
     injected: dict[str, Any] | None
+    #: diametral clearance of the cell's hole [mm]: hole − peg diameter (square: side − side)
+    clearance_mm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -120,9 +122,11 @@ class EpisodeRecord:
             "sim_time_s": truth.sim_time_s if truth else None, "wall_time_s": float(self.wall_time_s),
             "compute_ms_per_tick": self.compute_ms_per_tick, "strategy_result": self.strategy_result,
             "injected": truth.injected if truth else None,
+            "clearance_mm": truth.clearance_mm if truth else None,
         }  # fmt: skip
         if truth is None:
-            for k in ("peg", "seated", "true_hole_rim", "true_hole_yaw_deg", "sim_time_s", "injected"):
+            for k in ("peg", "seated", "true_hole_rim", "true_hole_yaw_deg", "sim_time_s", "injected",
+                      "clearance_mm"):  # fmt: skip
                 del doc[k]
         return {**doc, "criteria": v.criteria}
 
@@ -252,9 +256,12 @@ def summary_row(episode: Episode) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------- judging
-def classify(log: ExecutionLog, depth: float, lateral: float, peg: str | None = None) -> tuple[bool, str]:
+def classify(
+    log: ExecutionLog, depth: float, lateral: float, peg: str | Peg | None = None
+) -> tuple[bool, str]:
     """(success, reason class) of an episode from where the tip ended: a stop of the loop or of the robot is
-    its own class; else :func:`dmpctl.sim.insertion.judge` (``peg`` picks the hole's clearance; None: round)."""
+    its own class; else :func:`dmpctl.sim.insertion.judge` (``peg`` picks the hole's clearance; None: round;
+    a :func:`dmpctl.pegs.round_cell`: the round peg in that cell's hole)."""
     if log.protective_stop:
         return False, "protective_stop"
     if log.outcome != "completed":
@@ -263,7 +270,9 @@ def classify(log: ExecutionLog, depth: float, lateral: float, peg: str | None = 
     return verdict == insertion.INSERTED, REASON_SUCCESS if verdict == insertion.INSERTED else verdict
 
 
-def describe(reason: str, log: ExecutionLog, depth: float, lateral: float, peg: str | None = None) -> str:
+def describe(
+    reason: str, log: ExecutionLog, depth: float, lateral: float, peg: str | Peg | None = None
+) -> str:
     """The sentence of an episode's end: where the tip is, and against which criterion it failed."""
     where = f"tip {depth * 1000:.1f} mm deep, {lateral * 1000:.2f} mm off the hole axis"
     if reason == REASON_SUCCESS:

@@ -5,8 +5,9 @@ Success (from contact physics only: the sim's truths at the end of the episode, 
 by :func:`dmpctl.sim.insertion.judge`, never against a planned depth):
 
 * inside the hole: the tip within 0.95 mm of the true hole's axis (the 0.9 mm radial clearance, plus 0.05 mm
-  for the 24-sided polygon of the simulated hole); for the square peg within 0.62 mm (a corner of its
-  bore: √2 × the 0.4 mm clearance per side, :mod:`dmpctl.pegs`);
+  for the 24-sided polygon of the simulated hole); in a hole of another diameter (``hole_diameter``) its own
+  radial clearance plus 5.6 % of it (:func:`dmpctl.pegs.round_cell`); for the square peg within 0.62 mm (a
+  corner of its bore: √2 × the 0.4 mm clearance per side, :mod:`dmpctl.pegs`);
 * engaged: the tip at least 11 mm below the true rim — past the 1 mm chamfer by one peg diameter (10 mm);
   a peg held up on the surface or the chamfer ends within 1 mm of the rim. Whether it also rests on the
   bottom of the blind hole (30 mm, where the teacher seated it) is recorded as ``seated``;
@@ -74,7 +75,8 @@ class SimCell:
     """One simulated UR5 with its block (:class:`dmpctl.drivers.sim.SimDriver`) as a :class:`~.layer.Cell`.
 
     ``errors``: the robot's error sources; ``seed``: the sensor noise (the same stream at every reset, so an
-    episode does not depend on which worker ran it or when); ``peg``: the cell's peg and hole.
+    episode does not depend on which worker ran it or when); ``peg``: the cell's peg and hole;
+    ``hole_diameter`` [m]: the round hole's (None: the thesis's 12 mm), whose clearance the judge uses.
     """
 
     def __init__(
@@ -84,11 +86,14 @@ class SimCell:
         peg: str = DEFAULT_PEG,
         force_limit_n: float = SIM_FORCE_LIMIT_N,
         inject: Sequence[Injection] = (),
+        hole_diameter: float | None = None,
     ) -> None:
         from dmpctl.drivers.sim import SimDriver
         from dmpctl.robot.model import RobotModel
 
-        self._driver = SimDriver(errors, seed=seed, peg=peg)
+        self._driver = SimDriver(errors, seed=seed, peg=peg, hole_diameter=hole_diameter)
+        #: the peg in this cell's hole: the clearance of the criterion
+        self.cell = self._driver.cell
         self.robot = RobotModel.load()
         # the freeze detector relies on a live sensor's noise: an ideal, noise-free simulated sensor repeats itself
         freeze = DEFAULT_FREEZE_SAMPLES if errors.force_noise_n > 0 else 0
@@ -119,8 +124,8 @@ class SimCell:
         """The true-hole criterion on the tip where the episode left it (module docstring)."""
         assert self._truth is not None, "judge before start"
         depth, lateral = self._truth.depth_and_lateral()
-        success, reason = classify(log, depth, lateral, self.peg)
-        detail = describe(reason, log, depth, lateral, self.peg)
+        success, reason = classify(log, depth, lateral, self.cell)
+        detail = describe(reason, log, depth, lateral, self.cell)
         return self._verdict(success, reason, detail, depth, lateral, len(log.t))
 
     def refuse(self, job: Job, detail: str) -> Verdict:
@@ -140,11 +145,12 @@ class SimCell:
         drv, inj = self._driver, self._injection
         truth = SimTruth(
             peg=self.peg,
-            seated=bool(success and insertion.seated(depth, lateral, self.peg)),
+            seated=bool(success and insertion.seated(depth, lateral, self.cell)),
             true_hole_rim=tuple(float(v) for v in self._truth.rim),
             true_hole_yaw_deg=float(np.degrees(drv.hole_yaw_true())),
             sim_time_s=float(ticks * drv.dt),
             injected=None if inj is None else {"kind": inj.kind, "at_s": inj.at_s},
+            clearance_mm=round(float(self.cell.diametral_clearance_m) * 1000.0, 6),
         )  # fmt: skip
         return Verdict(bool(success), reason, detail, float(depth), float(lateral),
-                       insertion.criteria(self.peg), truth)  # fmt: skip
+                       insertion.criteria(self.cell), truth)  # fmt: skip

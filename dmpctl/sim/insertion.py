@@ -5,8 +5,11 @@ tenths of a millimetre to millimetres above or below where the demonstration end
 the demonstrated depth (the earlier 90 % of it) failed pegs that were in the hole at their commanded depth.
 The criterion here uses only the true hole (rim centre, axis, bottom) and the peg tip's true position:
 
-* **inside**: the tip within :data:`LATERAL_TOL_M` of the hole's axis — the 0.9 mm radial clearance plus
-  0.05 mm for the simulated hole's 24-sided polygon (its free radius reaches 6.05 mm at the corners);
+* **inside**: the tip within the cell's radial clearance of the hole's axis plus a polygon allowance —
+  :data:`LATERAL_TOL_M` in the thesis's cell: 0.9 mm plus 0.05 mm for the simulated hole's 24-sided polygon
+  (its free radius reaches 6.05 mm at the corners); in a hole of another diameter (``--hole-diameter``,
+  :func:`dmpctl.pegs.round_cell`) its own radial clearance plus 0.05 mm scaled with it (5.6 % of the
+  clearance: the polygon is built within 5 %);
 * **engaged**: the tip at least :data:`MIN_DEPTH_M` below the rim — past the 1 mm chamfer by
   :data:`ENGAGEMENT_M` = 10 mm, one peg diameter in the bore. A peg held up on the surface or the chamfer ends
   within 1 mm of the rim; a peg that can still jam or wedge is engaged by less than μ·D ≈ 3 mm (friction 0.3,
@@ -21,6 +24,7 @@ see :func:`dmpctl.stages.execute.classify`.
 from __future__ import annotations
 
 from dmpctl import pegs, scenario
+from dmpctl.pegs import Peg
 
 #: Radial clearance between peg and hole [m] (0.9 mm in the thesis's set-up).
 CLEARANCE = (scenario.HOLE_DIAMETER - scenario.PEG_DIAMETER) / 2
@@ -40,22 +44,26 @@ SHALLOW = "shallow"
 INSERTED = "inserted"
 
 
-def lateral_tol(peg: str | None = None) -> float:
-    """Largest distance of an inserted tip from the axis [m]: :data:`LATERAL_TOL_M` for the round peg; for the
-    square one the corner of its bore's clearance square, √2 × 0.4 mm, + 0.05 mm (:mod:`dmpctl.pegs`: a square
-    peg pushed into a corner is in the hole 0.57 mm off the axis)."""
-    return LATERAL_TOL_M if pegs.peg(peg).name == "round" else pegs.peg(peg).lateral_tol_m
+def lateral_tol(peg: str | Peg | None = None) -> float:
+    """Largest distance of an inserted tip from the axis [m]: :data:`LATERAL_TOL_M` for the round peg in the
+    thesis's hole, the cell's own (:attr:`dmpctl.pegs.Peg.lateral_tol_m`) in a hole of another diameter
+    (``peg`` a :func:`dmpctl.pegs.round_cell`); for the square one the corner of its bore's clearance square,
+    √2 × 0.4 mm, + 0.05 mm (:mod:`dmpctl.pegs`: a square peg pushed into a corner is in the hole 0.57 mm off
+    the axis)."""
+    p = pegs.peg(peg)
+    return LATERAL_TOL_M if p is pegs.ROUND else p.lateral_tol_m
 
 
-def min_depth(peg: str | None = None) -> float:
+def min_depth(peg: str | Peg | None = None) -> float:
     """Depth below the rim an inserted tip must reach [m]: past the hole's chamfer by :data:`ENGAGEMENT_M`
     (for the square peg too: 10 mm is its side)."""
     return MIN_DEPTH_M if pegs.peg(peg).name == "round" else pegs.peg(peg).chamfer_m + ENGAGEMENT_M
 
 
-def judge(depth: float, lateral: float, peg: str | None = None) -> str:
+def judge(depth: float, lateral: float, peg: str | Peg | None = None) -> str:
     """``"inserted"``, ``"missed"`` (outside the hole) or ``"shallow"`` (inside, not engaged) for a tip
-    ``depth`` [m] below the true rim and ``lateral`` [m] from the true axis (``peg``: None = round)."""
+    ``depth`` [m] below the true rim and ``lateral`` [m] from the true axis (``peg``: None = round; a
+    :class:`~dmpctl.pegs.Peg` of :func:`dmpctl.pegs.round_cell`: the round peg in that cell's hole)."""
     if not lateral <= lateral_tol(peg):  # NaN counts as outside
         return MISSED
     if not depth >= min_depth(peg):
@@ -63,12 +71,12 @@ def judge(depth: float, lateral: float, peg: str | None = None) -> str:
     return INSERTED
 
 
-def seated(depth: float, lateral: float, peg: str | None = None) -> bool:
+def seated(depth: float, lateral: float, peg: str | Peg | None = None) -> bool:
     """True if the tip rests on the bottom of the hole (inside, within SEATED_TOL_M of the bottom)."""
     return bool(lateral <= lateral_tol(peg) and depth >= SEAT_DEPTH_M - SEATED_TOL_M)
 
 
-def criteria(peg: str | None = None) -> dict[str, float]:
+def criteria(peg: str | Peg | None = None) -> dict[str, float]:
     """The numbers of the criterion, as execution logs record them."""
     return {
         "min_depth_m": min_depth(peg),

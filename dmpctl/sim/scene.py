@@ -9,9 +9,10 @@ Built once per error set from example-robot-data's ``ur5_robot.urdf`` through ``
 * The tool is rigid on ``tool0``: the FT300 housing, then the sensor body (frame = FT300 measuring frame,
   41.5 mm along tool0 z, +90° about z), which carries the gripper and the peg. A MuJoCo force/torque
   sensor pair on that body measures what the flange exerts on everything below the sensor.
-* The block is a mocap body (moved per episode, one compiled model for every hole). Its hole is a ring of
-  ``N_SECTORS`` convex annulus sectors with a 45° chamfer at the rim (a single mesh would collide as its
-  convex hull, i.e. with the hole filled), over a bottom slab (a blind hole of depth ``HOLE_DEPTH``).
+* The block is a mocap body (moved per episode, one compiled model for every hole). Its hole (Ø 12 mm, or
+  ``hole_diameter``) is a ring of ``N_SECTORS`` (or :func:`dmpctl.pegs.hole_sectors`) convex annulus
+  sectors with a 45° chamfer at the rim (a single mesh would collide as its convex hull, i.e. with the
+  hole filled), over a bottom slab (a blind hole of depth ``HOLE_DEPTH``).
 * Joints are position-controlled like the UR joint servo: ``kp (q* − q) + kv (q̇* − q̇)`` with velocity
   feed-forward, critically damped for the joint inertia at the reference pose, gravity compensated, and
   clamped to the URDF effort limits (``actuatorgravcomp`` puts the compensation under the same clamp).
@@ -33,7 +34,7 @@ import mujoco
 import numpy as np
 
 from dmpctl import scenario
-from dmpctl.pegs import DEFAULT_PEG, SQUARE_PEG_SIDE
+from dmpctl.pegs import DEFAULT_PEG, SQUARE_PEG_SIDE, check_hole_diameter, hole_sectors, round_cell
 from dmpctl.pegs import peg as peg_spec
 from dmpctl.sim import square
 from dmpctl.sim.errors import CHAIN_BODIES, SimErrors
@@ -61,7 +62,10 @@ ARMATURE = 0.2
 DAMPING_RATIO = 1.0
 
 # --- geometry ----------------------------------------------------------------------------------------------
-N_SECTORS = 24  # multiple of 8, so the block's square corners fall on sector boundaries
+#: Sectors of the thesis's Ø 12 mm hole; a multiple of 8, so the block's square corners fall on sector
+#: boundaries. A hole of another diameter has its own (:func:`dmpctl.pegs.hole_sectors`: within 5 % of the
+#: radial clearance).
+N_SECTORS = 24
 BLOCK_HALF = 0.04  # block 80 × 80 mm
 BLOCK_HEIGHT = 0.05  # rim 50 mm above the block's bottom (the taught rim is at z = 0.05 on the table)
 TABLE_HALF = (0.6, 0.7, 0.02)
@@ -115,18 +119,18 @@ def _look_at(eye: list[float], target: list[float]) -> list[float]:
     return [*x, *np.cross(z, x)]
 
 
-def sector_vertices(k: int) -> np.ndarray:
-    """Vertices (10, 3) of annulus sector ``k`` in the block frame (origin = rim centre, z up).
+def sector_vertices(k: int, n: int = N_SECTORS, diameter: float = scenario.HOLE_DIAMETER) -> np.ndarray:
+    """Vertices (10, 3) of annulus sector ``k`` of ``n`` in the block frame (origin = rim centre, z up) of a
+    hole of ``diameter`` [m] (default: the thesis's 12 mm in :data:`N_SECTORS` sectors).
 
-    The inner face is the chord between the angles 2πk/N and 2π(k+1)/N, pushed out by 1/cos(π/N) so that the
-    chords' *inscribed* circle is the hole (free radius ≥ HOLE_DIAMETER/2 everywhere, ≤ it × 1/cos(π/N)).
-    Below the chamfer the face is vertical; the chamfer widens it by HOLE_CHAMFER at the rim (45°). The outer
-    face lies on one side of the square block (N is a multiple of 8). Cutting a corner off a convex prism
-    keeps it convex, so each sector collides exactly as drawn.
+    The inner face is the chord between the angles 2πk/n and 2π(k+1)/n, pushed out by 1/cos(π/n) so that the
+    chords' *inscribed* circle is the hole (free radius ≥ diameter/2 everywhere, ≤ it × 1/cos(π/n):
+    :func:`dmpctl.pegs.polygon_error_m`). Below the chamfer the face is vertical; the chamfer widens it by
+    HOLE_CHAMFER at the rim (45°). The outer face lies on one side of the square block (n is a multiple of
+    8). Cutting a corner off a convex prism keeps it convex, so each sector collides exactly as drawn.
     """
-    n = N_SECTORS
     grow = 1.0 / np.cos(np.pi / n)
-    r_hole = scenario.HOLE_DIAMETER / 2
+    r_hole = diameter / 2
     c = scenario.HOLE_CHAMFER
     depth = scenario.HOLE_DEPTH
     verts = []
@@ -303,7 +307,7 @@ def _add_tool(spec: mujoco.MjSpec, errors: SimErrors, peg: str = DEFAULT_PEG) ->
     )
 
 
-def _add_world(spec: mujoco.MjSpec, peg: str = DEFAULT_PEG) -> None:
+def _add_world(spec: mujoco.MjSpec, peg: str = DEFAULT_PEG, hole_diameter: float | None = None) -> None:
     world = spec.worldbody
     spec.add_texture(
         name="sky",
@@ -340,7 +344,10 @@ def _add_world(spec: mujoco.MjSpec, peg: str = DEFAULT_PEG) -> None:
         [square.wall_vertices(k, BLOCK_HALF, scenario.HOLE_DEPTH) for k in range(square.N_WALLS)]
         if peg == "square"
         else [sector_vertices(k) for k in range(N_SECTORS)]
-    )
+        if hole_diameter is None
+        else [sector_vertices(k, hole_sectors(hole_diameter), hole_diameter)
+              for k in range(hole_sectors(hole_diameter))]
+    )  # fmt: skip
     for k, verts in enumerate(pieces):
         mesh = spec.add_mesh(name=f"hole_sector_{k}")
         mesh.uservert = verts.ravel()
@@ -384,11 +391,18 @@ def _add_actuators(spec: mujoco.MjSpec) -> None:
         v.biasprm[:3] = [0.0, 0.0, -1.0]
 
 
-def build_spec(errors: SimErrors | None = None, peg: str = DEFAULT_PEG) -> mujoco.MjSpec:
+def build_spec(
+    errors: SimErrors | None = None, peg: str = DEFAULT_PEG, hole_diameter: float | None = None
+) -> mujoco.MjSpec:
     """The full scene as an editable MjSpec, the true kinematics shaped by ``errors`` (None = nominal), with
-    the round peg and hole of the thesis or the square ones of the lecture (``peg``, :mod:`dmpctl.sim.square`)."""
+    the round peg and hole of the thesis or the square ones of the lecture (``peg``, :mod:`dmpctl.sim.square`).
+    ``hole_diameter`` [m]: the round hole's (None or 12 mm: the thesis's, exactly as before; ValueError for one
+    the cell cannot build, :func:`dmpctl.pegs.check_hole_diameter`)."""
     errors = errors if errors is not None else SimErrors.none()
     peg = peg_spec(peg).name
+    check_hole_diameter(hole_diameter, peg)
+    if hole_diameter is not None and hole_diameter == scenario.HOLE_DIAMETER:
+        hole_diameter = None
     spec = _load_arm(errors)
     spec.modelname = "dmpctl_ur5_peg_in_hole"
     spec.option.timestep = TIMESTEP
@@ -408,7 +422,7 @@ def build_spec(errors: SimErrors | None = None, peg: str = DEFAULT_PEG) -> mujoc
     spec.stat.center = np.array([0.0, 0.3, 0.3])
     spec.stat.extent = 1.0
     _add_tool(spec, errors, peg)
-    _add_world(spec, peg)
+    _add_world(spec, peg, hole_diameter)
     _add_actuators(spec)
     return spec
 
@@ -486,10 +500,14 @@ class Scene:
     :meth:`set_joints`. Physics stepping and control live in :class:`dmpctl.drivers.sim.SimDriver`.
     """
 
-    def __init__(self, errors: SimErrors | None = None, peg: str = DEFAULT_PEG) -> None:
+    def __init__(
+        self, errors: SimErrors | None = None, peg: str = DEFAULT_PEG, hole_diameter: float | None = None
+    ) -> None:
         self.errors = errors if errors is not None else SimErrors.none()
         self.peg = peg_spec(peg).name
-        self.spec = build_spec(self.errors, self.peg)
+        #: the peg in this cell's hole (:mod:`dmpctl.pegs`): its clearance is what the criterion uses
+        self.cell = round_cell(hole_diameter) if self.peg == "round" else peg_spec(self.peg)
+        self.spec = build_spec(self.errors, self.peg, hole_diameter)
         self.model = self.spec.compile()
         self.ids = _ids(self.model)
         self.kv = _critical_damping(self.model, self.ids, Q_REF)

@@ -48,7 +48,7 @@ def _strategy_order() -> dict[str, int]:
 
 RESULT_COLUMNS = (
     "hole_id", "radius_mm", "angle_deg", "strategy", "success", "depth_mm", "peak_force_n", "reason", "lateral_mm",
-    "iteration", "duration_s", "peg", "yaw_deg", "approach_xy_mm", "approach_z_mm",
+    "iteration", "duration_s", "peg", "yaw_deg", "approach_xy_mm", "approach_z_mm", "clearance_mm",
 )  # fmt: skip
 #: Radii closer than this are one group [mm] (user hole lists give computed radii).
 RADIUS_DECIMALS = 3
@@ -112,7 +112,20 @@ def _row(log: ExecLog) -> dict[str, Any]:
         "yaw_deg": h.yaw_deg,
         "approach_xy_mm": None if h.approach_horizontal_m is None else 1000.0 * h.approach_horizontal_m,
         "approach_z_mm": None if h.approach_vertical_m is None else 1000.0 * h.approach_vertical_m,
+        "clearance_mm": clearance_mm(log),
     }
+
+
+def clearance_mm(log: ExecLog) -> float | None:
+    """The diametral clearance of the episode's hole [mm]: what the simulated cell logged; a sim log from
+    before ``--hole-diameter`` ran in its peg's own hole (round 1.8, square 0.8); None for a robot's log."""
+    if "clearance_mm" in log.doc:
+        return float(log.doc["clearance_mm"])
+    if "true_hole_rim" not in log.doc:  # not a simulated cell's log: its hole is not known
+        return None
+    from dmpctl.pegs import peg
+
+    return round(peg(log.peg).diametral_clearance_m * 1000.0, 6)
 
 
 def final_attempts(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:

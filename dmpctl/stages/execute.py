@@ -56,7 +56,7 @@ from dmpctl.io.execlog import LOG_COLUMNS
 from dmpctl.io.provenance import make_provenance
 from dmpctl.io.runplan import write_run_plan
 from dmpctl.parallel import run_pool
-from dmpctl.pegs import DEFAULT_PEG, check_peg
+from dmpctl.pegs import DEFAULT_PEG, check_hole_diameter, check_peg
 from dmpctl.sim.errors import SimErrors
 
 __all__ = [
@@ -81,6 +81,8 @@ class Config:
     #: :func:`hole_at_taught_goal`).
     taught_rim: tuple[float, float, float] | None = None
     hole_at_taught: bool = False
+    #: The round hole's diameter [m] (None: the thesis's 12 mm).
+    hole_diameter: float | None = None
 
 
 @dataclass(frozen=True)
@@ -141,7 +143,9 @@ def taught_offset(goal: np.ndarray, errors: SimErrors) -> tuple[float, float, fl
     return float(np.hypot(*(goal[:2] - axis[:2]))), float(goal[2] - rim[2]), float(goal[2] - bottom[2])
 
 
-def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], errors: SimErrors, peg: str) -> None:
+def check_taught_in_cell(
+    traj_dir: Path, manifest: dict[str, Any], errors: SimErrors, peg: str, hole_diameter: float | None = None
+) -> None:
     """Refuse trajectories taught at a hole the simulated cell does not have (DataError naming the manifest).
 
     The cell's block stands at its own taught hole and the grid is placed relative to it. What the
@@ -150,13 +154,15 @@ def check_taught_in_cell(traj_dir: Path, manifest: dict[str, Any], errors: SimEr
     hole (:func:`cell_reading`; the robot's calibration error cancels at the taught hole, where the
     trajectories return to the demonstrated joints), not with the true rim. What passes is what the cell can
     capture: beside the hole's axis by at most the peg's clearance plus the chamfers
-    (:attr:`dmpctl.pegs.Peg.capture_m`, 1.9 mm), and neither above the rim nor below the hole's bottom by
+    (:attr:`dmpctl.pegs.Peg.capture_m`, 1.9 mm; in a hole of ``hole_diameter`` its clearance + 1 mm), and
+    neither above the rim nor below the hole's bottom by
     more than that. Further off, every episode starts its insertion on the block (or in the air) and ends at
     the force guard: a miss that says nothing about the strategies.
     """
     from dmpctl.pegs import peg as peg_of
+    from dmpctl.pegs import round_cell
 
-    capture = peg_of(peg).capture_m
+    capture = (round_cell(hole_diameter) if peg_of(peg).name == "round" else peg_of(peg)).capture_m
     beside, above_rim, above_bottom = taught_offset(np.asarray(manifest["taught_goal"], dtype=float), errors)
     if beside <= capture and above_rim <= capture and above_bottom >= -capture:
         return
@@ -265,6 +271,7 @@ def prepare_sim(
     peg: str = DEFAULT_PEG,
     hole_at_taught: bool = False,
     task_depth_m: float = scenario.DEFAULT_TASK_DEPTH,
+    hole_diameter: float | None = None,
 ) -> SimRun:
     """Check every input of a simulated run and plan its jobs (arguments: :func:`execute_sim`): a bad file
     fails here, with its name, before the first episode."""
@@ -285,6 +292,7 @@ def prepare_sim(
         peg = check_peg(manifest.get("peg"), peg, "the manifest")
     except ValueError as exc:
         raise DataError(traj_dir / "manifest.json", str(exc)) from None
+    check_hole_diameter(hole_diameter, peg)
     errors = errors if errors is not None else SimErrors(seed=int(seed))
     force = None
     if any(registry.module(name).NEEDS_WRENCH for name in chosen):
@@ -292,12 +300,13 @@ def prepare_sim(
     if hole_at_taught:
         rim = hole_at_taught_goal(traj_dir, manifest, errors, task_depth_m)
     else:
-        check_taught_in_cell(traj_dir, manifest, errors, peg)
+        check_taught_in_cell(traj_dir, manifest, errors, peg, hole_diameter)
         rim = taught_hole_true(errors)
     jobs = plan_jobs(traj_dir, manifest, chosen, holes, rim, force)
     strategies = Strategies(dict(settings or {}), int(iterations))
     cfg = Config(errors, int(seed), float(force_limit_n), strategies, tuple(inject), peg,
-                 tuple(float(v) for v in rim), bool(hole_at_taught))  # fmt: skip
+                 tuple(float(v) for v in rim), bool(hole_at_taught),
+                 None if hole_diameter is None else float(hole_diameter))  # fmt: skip
     return SimRun(traj_dir, manifest, chosen, jobs, cfg)
 
 
@@ -309,7 +318,8 @@ def _init_worker(config: Config) -> None:
     """Build the simulated cell once per process (spawn-safe: everything from the config)."""
     _WORKER.clear()
     _WORKER["config"] = config
-    _WORKER["cell"] = SimCell(config.errors, config.seed, config.peg, config.force_limit_n, config.inject)
+    _WORKER["cell"] = SimCell(config.errors, config.seed, config.peg, config.force_limit_n, config.inject,
+                              config.hole_diameter)  # fmt: skip
 
 
 def run_hole(job: Job) -> list[Episode]:
@@ -353,6 +363,7 @@ def settings_document(run: SimRun) -> dict[str, Any]:
         "hole_at_taught": cfg.hole_at_taught,
         "driver": "sim",
         "peg": cfg.peg,
+        "hole_diameter_mm": None if cfg.hole_diameter is None else round(cfg.hole_diameter * 1000.0, 6),
     }
 
 
@@ -387,6 +398,7 @@ def execute_sim(
     hole_at_taught: bool = False,
     task_depth_m: float = scenario.DEFAULT_TASK_DEPTH,
     log: Callable[[str], None] | None = None,
+    hole_diameter: float | None = None,
 ) -> list[dict[str, Any]]:
     """Run every selected hole with the chosen strategies in the simulator; one summary row per episode.
 
@@ -395,9 +407,11 @@ def execute_sim(
     simulated robot's error sources (default: :class:`SimErrors` with its default magnitudes and ``seed``);
     ``seed`` also seeds the sensor noise. ``iterations``: attempts per hole of an iterative strategy.
     ``inject``: faults. ``peg``: the cell's peg and hole; trajectories generated for another peg are refused
-    (DataError). The holes are turned by the manifest's ``yaw_deg``. Trajectories taught elsewhere than at
-    the cell's taught hole are refused (:func:`check_taught_in_cell`), unless ``hole_at_taught`` puts that
-    hole where they were taught (:func:`hole_at_taught_goal`, ``task_depth_m`` below its rim; ``log`` says so).
+    (DataError). ``hole_diameter`` [m]: the round hole's (None: the thesis's 12 mm; ValueError for one the
+    cell cannot build, :func:`dmpctl.pegs.check_hole_diameter`). The holes are turned by the manifest's
+    ``yaw_deg``. Trajectories taught elsewhere than at the cell's taught hole are refused
+    (:func:`check_taught_in_cell`), unless ``hole_at_taught`` puts that hole where they were taught
+    (:func:`hole_at_taught_goal`, ``task_depth_m`` below its rim; ``log`` says so).
     ``workers``: processes (default: the number of cores; 1 runs in this process). Rows are in the order
     strategy, hole as in the manifest, iteration. Raises DataError for a bad manifest, trajectory or force
     file, ValueError for an unknown strategy or fault.
@@ -409,7 +423,7 @@ def execute_sim(
             raise DataError(out_dir / name, f"already holds {len(old)} execution log(s); use another --out")
     run = prepare_sim(traj_dir, strategy, errors, seed, holes, settings=settings, iterations=iterations,
                       inject=inject, force_limit_n=force_limit_n, peg=peg, hole_at_taught=hole_at_taught,
-                      task_depth_m=task_depth_m)  # fmt: skip
+                      task_depth_m=task_depth_m, hole_diameter=hole_diameter)  # fmt: skip
     if hole_at_taught and log is not None:
         rim = np.round(np.asarray(run.config.taught_rim) * 1000, 1).tolist()
         log(f"--hole-at-taught: the simulated cell's taught hole is where these trajectories were taught (true rim "

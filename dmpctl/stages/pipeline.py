@@ -69,6 +69,28 @@ class StudySettings:
     force_reference: str | None = None
     press: str | None = None
     friction: float | None = None
+    #: execute --hole-diameter [mm] (None: the thesis's 12 mm). Not part of the learning: every cell is taught
+    #: in the thesis's hole, as make demo's is, so the studies of two clearances run the same trajectories on
+    #: the same robots (paired, McNemar) and share their learned cells; the teacher ends on the hole's axis
+    #: whatever the clearance, so what a tighter hole changes is the execution, which is what is measured.
+    hole_diameter_mm: float | None = None
+
+    def __post_init__(self) -> None:
+        from dmpctl.pegs import check_hole_diameter
+
+        check_hole_diameter(self.hole_diameter_m, self.peg)
+
+    @property
+    def hole_diameter_m(self) -> float | None:
+        return None if self.hole_diameter_mm is None else float(self.hole_diameter_mm) / 1000.0
+
+    @property
+    def clearance_mm(self) -> float:
+        """Diametral clearance of the hole the episodes run in [mm] (hole − peg)."""
+        from dmpctl.pegs import peg, round_cell
+
+        cell = round_cell(self.hole_diameter_m) if peg(self.peg).name == "round" else peg(self.peg)
+        return round(cell.diametral_clearance_m * 1000.0, 6)
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -245,7 +267,8 @@ def run_episode(
         for e in manifest.get(kind, []):
             if int(e["hole_id"]) == hole.hole_id:
                 row = {**base, "iteration": 1, "success": False, "depth_mm": None, "peak_force_n": None,
-                       "duration_s": None, "reason": kind, "lateral_mm": None}  # fmt: skip
+                       "duration_s": None, "reason": kind, "lateral_mm": None,
+                       "clearance_mm": settings.clearance_mm}  # fmt: skip
                 return {"rows": [row], "detail": f"generate {kind}: {e['reason']}"}
     from dmpctl.episodes.layer import summary_row
     from dmpctl.stages.execute import prepare_sim, simulate
@@ -253,7 +276,7 @@ def run_episode(
     run = prepare_sim(
         traj_dir, strategy, SimErrors(seed=int(robot_seed)), settings.noise_seed, [hole.hole_id],
         settings=_strategy_settings(settings), iterations=settings.iterations, force_limit_n=settings.force_limit_n,
-        peg=settings.peg,
+        peg=settings.peg, hole_diameter=settings.hole_diameter_m,
     )  # fmt: skip
     episodes = simulate(run)
     rows = []
@@ -269,5 +292,6 @@ def run_episode(
             "duration_s": float(r["duration_s"]),
             "reason": str(r["reason"]),
             "lateral_mm": float(r["lateral_mm"]),
+            "clearance_mm": settings.clearance_mm,
         })  # fmt: skip
     return {"rows": rows, "detail": "; ".join(ep.record.verdict.detail for ep in episodes)}

@@ -37,7 +37,7 @@ from dmpctl.drivers.sim import SimDriver
 from dmpctl.io.atomic import staged_dir
 from dmpctl.io.bagwrite import DEFAULT_T0_NS, write_demo_bag
 from dmpctl.io.robotiq import FT_FRAME_ID
-from dmpctl.pegs import DEFAULT_PEG
+from dmpctl.pegs import DEFAULT_PEG, check_hole_diameter
 from dmpctl.pegs import peg as peg_spec
 from dmpctl.scenario import TAUGHT_HOLE_TOP, UR_JOINTS
 from dmpctl.sim.errors import SimErrors
@@ -121,13 +121,16 @@ def record_sim(
     errors: SimErrors | None = None,
     progress: Progress | None = None,
     peg: str = DEFAULT_PEG,
+    hole_diameter: float | None = None,
 ) -> list[dict[str, Any]]:
     """Record ``demos`` demonstrations of the scripted teacher on the simulated UR5; one bag each.
 
     ``errors`` is the simulated robot (default :class:`SimErrors` with its default magnitudes and seed 0: the
     robot ``execute --driver sim`` runs with its default ``--seed``); ``seed`` seeds the teacher (start poses,
     pacing, tremor, hand), the stamps and the sensor noise; ``peg`` the peg and hole of the cell (the
-    round one of the thesis, or the lecture's square one). Returns one summary dict per demonstration.
+    round one of the thesis, or the lecture's square one); ``hole_diameter`` [m] the round hole's (None: the
+    thesis's 12 mm; ValueError for one the cell cannot build, :func:`dmpctl.pegs.check_hole_diameter`), which
+    ``recording.json`` records when given. Returns one summary dict per demonstration.
     """
     if int(demos) < 1:
         raise ValueError(f"demos must be >= 1, got {demos!r}")
@@ -135,6 +138,7 @@ def record_sim(
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     out_dir = Path(out_dir)
     peg = peg_spec(peg).name
+    check_hole_diameter(hole_diameter, peg)
     errors = errors if errors is not None else SimErrors()
     task = progress.add_task("record (sim)", total=int(demos)) if progress is not None else None
     rows: list[dict[str, Any]] = []
@@ -143,7 +147,9 @@ def record_sim(
         for k in range(int(demos)):
             # a fresh driver per demonstration: its sensor-noise stream is this demonstration's own
             noise_seed = int(np.random.SeedSequence([int(seed), k, 2]).generate_state(1)[0])
-            driver = SimDriver(errors, seed=noise_seed, hole=TAUGHT_HOLE_TOP, peg=peg)
+            driver = SimDriver(
+                errors, seed=noise_seed, hole=TAUGHT_HOLE_TOP, peg=peg, hole_diameter=hole_diameter
+            )
             try:
                 demo = teach(driver, k, int(demos), _stream_seed(seed, k, 0), hole_rim=TAUGHT_HOLE_TOP)
             finally:
@@ -167,6 +173,9 @@ def record_sim(
             "recorder": "dmpctl record --sim",
             "seed": int(seed),
             "peg": peg,
+            **(
+                {} if hole_diameter is None else {"hole_diameter_mm": round(float(hole_diameter) * 1000.0, 6)}
+            ),
             "errors": dataclasses.asdict(errors),
             "hole_nominal": [float(v) for v in TAUGHT_HOLE_TOP],
             "joint_topic": JOINT_TOPIC,

@@ -56,7 +56,7 @@ EPISODES_FILE = "episodes.jsonl"
 CELLS_DIR = "cells"
 RESULT_COLUMNS = (
     "robot_seed", "teacher_seed", "hole_id", "radius_mm", "angle_deg", "strategy", "iteration", "success",
-    "depth_mm", "peak_force_n", "duration_s", "reason", "lateral_mm",
+    "depth_mm", "peak_force_n", "duration_s", "reason", "lateral_mm", "clearance_mm",
 )  # fmt: skip
 
 Progress = Any
@@ -331,7 +331,10 @@ def sweep(
                 f"interrupted: {kept} of {len(units)} episodes done (kept in {episodes_path}); "
                 f"dmpctl sweep --out {out_dir} --resume runs the other {len(units) - kept}"
             )
-        rows = [row for u in units for row in done[u.key]["rows"]]
+        # episodes kept by a sweep from before --hole-diameter carry no clearance: the plan's hole
+        rows = [
+            {"clearance_mm": plan.settings.clearance_mm, **row} for u in units for row in done[u.key]["rows"]
+        ]
         summary = summarise(rows, plan)
         summary["ran"] = len(missing)
         summary["provenance"] = provenance(plan, out_dir, backend, workers, address)
@@ -406,6 +409,7 @@ def summarise(rows: Sequence[dict[str, Any]], plan: SweepPlan) -> dict[str, Any]
             for (r, t, s), v in cells.items()
         ],
         "settings": plan.settings.as_dict(),
+        "clearance_mm": plan.settings.clearance_mm,
     }
 
 

@@ -81,6 +81,8 @@ def test_ratios_results_and_summary_are_exact(runs, tmp_path):
         for k in ("approach_xy_mm", "approach_z_mm"):  # the fixture's logs are of plans without the figure
             assert typed[k] == ""
             typed[k] = None
+        assert typed["clearance_mm"] == ""  # synthetic logs of no cell: the hole is not known
+        typed["clearance_mm"] = None
         jsonschema.validate(typed, schema)
     by = df.groupby(["radius_mm", "strategy"])["success"].apply(lambda s: (s == "true").mean())
     assert by[("30", "positional")] == 0.75 and by[("90", "hybrid")] == 0.5
@@ -203,3 +205,22 @@ def test_success_figure_draws_the_wilson_interval_of_every_radius(runs, tmp_path
         np.testing.assert_allclose(yerr[1], 100 * (centre + half - p), atol=1e-9)
     low = table[(table.strategy == "positional") & (table.radius_mm == "30")].ci_low.item()
     assert abs(low - 0.3006) < 1e-3
+
+
+def test_results_carry_the_cells_clearance(tmp_path):
+    """clearance_mm of results.csv: what the simulated cell logged (its --hole-diameter), the peg's own hole for a
+    sim log from before it (round 1.8, square 0.8), empty for a log of no simulated cell."""
+    run = tmp_path / "runs"
+    sim = {"true_hole_rim": [0.0, -0.45, 0.05], "peg": "round"}
+    write_log(run, "positional", 1, 30.0, 0.0, True, clearance_mm=0.6, **sim)
+    write_log(run, "positional", 2, 30.0, 90.0, True, **sim)
+    write_log(run, "positional", 3, 30.0, 180.0, False, true_hole_rim=[0.0, -0.45, 0.05], peg="square")
+    write_log(run, "positional", 4, 30.0, 270.0, False)
+    evaluate([run], tmp_path / "report", plots=False)
+    df = pd.read_csv(tmp_path / "report" / "results.csv", keep_default_na=False, dtype=str)
+    assert dict(zip(df["hole_id"], df["clearance_mm"], strict=True)) == {
+        "1": "0.6",
+        "2": "1.8",
+        "3": "0.8",
+        "4": "",
+    }

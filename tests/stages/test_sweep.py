@@ -170,3 +170,30 @@ def test_resume_through_the_cli_takes_the_plan_and_may_repeat_it(tiny_sweep, tmp
         assert code == 0, err
     assert json.loads(out_text)["ran"] == 0
     assert (out / "results.csv").read_bytes() == (tiny_sweep / "results.csv").read_bytes()
+
+
+def test_hole_diameter_changes_the_episodes_not_the_learning(tiny_sweep, tmp_path):
+    """--hole-diameter is an execution setting: the cells learned in the thesis's hole are the ones the tighter
+    hole runs (same learning key, not learned again), and results.csv and summary.json carry its clearance."""
+    import dataclasses
+
+    from dmpctl.stages.sweep import SweepPlan
+
+    ref = tiny_plan()
+    tight = SweepPlan(ref.robots, ref.teachers, ref.strategies,
+                      dataclasses.replace(ref.settings, hole_diameter_mm=10.8))  # fmt: skip
+    assert tight.settings.learning_key() == ref.settings.learning_key()
+    out = with_learned_cells(tiny_sweep, tmp_path / "tight")
+    cell_json = next((out / "cells").glob("*/cell.json"))
+    before = cell_json.read_bytes()
+    summary = sweep(out, tight, workers=1, report=False)
+    assert summary["ran"] == 4 and cell_json.read_bytes() == before  # the cell was not learned again
+    assert summary["clearance_mm"] == 0.6 and summary["settings"]["hole_diameter_mm"] == 10.8
+    assert json.loads((tiny_sweep / "summary.json").read_text())["clearance_mm"] == 1.8
+    res_schema = load_schema("sweep_results")
+    rows = [typed(r, res_schema) for r in read_csv(out / "results.csv")]
+    for r in rows:
+        jsonschema.validate(r, res_schema)
+    assert [r["clearance_mm"] for r in rows] == [0.6] * 4
+    assert [float(r["clearance_mm"]) for r in read_csv(tiny_sweep / "results.csv")] == [1.8] * 4
+    jsonschema.validate(json.loads((out / "plan.json").read_text()), load_schema("sweep_plan"))
