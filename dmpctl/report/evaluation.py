@@ -256,13 +256,20 @@ def plot_traces(
     return save_figure(fig, path)
 
 
-def plot_search_paths(path: Path, searches: Sequence[Mapping[str, Any]]) -> Path:
+def plot_search_paths(
+    path: Path, searches: Sequence[Mapping[str, Any]], clearance_mm: float | None = None
+) -> Path:
     """Left: the peg tip relative to the true hole axis [mm] from contact on (search, then insertion) for the
-    episodes that carry ``x_mm``/``y_mm``/``phase``; the hole's clearance and capture radius drawn. Right: the
-    search times (contact to hole found) of every search that found the hole."""
+    episodes that carry ``x_mm``/``y_mm``/``phase``; the hole's radial clearance (half the diametral
+    ``clearance_mm``; None: the thesis's hole) and capture radius drawn. Right: the search times (contact to
+    hole found) of every search that found the hole."""
     from dmpctl import scenario
 
-    clearance = 1000.0 * (scenario.HOLE_DIAMETER - scenario.PEG_DIAMETER) / 2.0
+    clearance = (
+        1000.0 * (scenario.HOLE_DIAMETER - scenario.PEG_DIAMETER) / 2.0
+        if clearance_mm is None
+        else clearance_mm / 2.0
+    )
     capture = clearance + 1000.0 * scenario.HOLE_CHAMFER
     fig, (ax, ah) = plt.subplots(1, 2, figsize=(12.0, 5.4), gridspec_kw={"width_ratios": [1.15, 1.0]})
     colors = plt.cm.tab10(np.arange(10))
@@ -277,7 +284,7 @@ def plot_search_paths(path: Path, searches: Sequence[Mapping[str, Any]]) -> Path
         if len(x):
             ax.plot(x[0], y[0], "o", color=c, ms=6)
     for r, ls, text in ((clearance, "-", "clearance"), (capture, "--", "chamfer (capture)")):
-        ax.add_patch(plt.Circle((0, 0), r, fill=False, ls=ls, lw=1.0, color="k", label=f"{text} {r:.1f} mm"))
+        ax.add_patch(plt.Circle((0, 0), r, fill=False, ls=ls, lw=1.0, color="k", label=f"{text} {r:.2g} mm"))
     ax.plot(0, 0, "k+", ms=12, mew=2)
     ax.set_aspect("equal")
     ax.set_xlabel("tip − hole axis, x [mm] (base frame)")

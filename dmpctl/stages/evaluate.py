@@ -425,7 +425,10 @@ def _figures(
         )
     searches = _search_episodes(logs)
     if searches:
-        figures.append(str(plot_search_paths(out_dir / "search_paths.png", searches)))
+        # the hole's circles of one cell's clearance (the runs of several clearances: the thesis's drawn)
+        clearances = {r["clearance_mm"] for r in rows if r["clearance_mm"] is not None}
+        cl = clearances.pop() if len(clearances) == 1 else None
+        figures.append(str(plot_search_paths(out_dir / "search_paths.png", searches, cl)))
     learning_rows = with_learning(rows, logs)
     conv = convergence(learning_rows)
     if conv:
