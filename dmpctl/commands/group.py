@@ -124,4 +124,5 @@ def cli(debug: bool) -> None:
       evaluate -> success table, results.csv, figures and report.html
     and, for a study over many simulated robots and teachers:
       sweep    -> all of the above per robot × teacher, success rates with intervals, report.html
+      compare  -> two sweeps side by side on their paired episodes (McNemar, Wilson)
     """
