@@ -7,7 +7,7 @@ DEMO := build/demo
 # offscreen rendering of the MuJoCo scene (EGL through Mesa's software renderer)
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 
-.PHONY: install system-deps browser demo demo-square study study-square demo-fixtures test test-fast docs lint format bench fixtures clean
+.PHONY: install system-deps browser demo demo-square study study-defaults study-square demo-fixtures test test-fast docs lint format bench fixtures clean
 
 install: $(STAMP)
 
@@ -82,6 +82,28 @@ demo: install
 	$(BIN)/dmpctl generate $(DEMO)/model.json --out $(DEMO)/holes
 	$(BIN)/dmpctl execute $(DEMO)/holes --driver sim --strategy positional,hybrid,search --out $(DEMO)/runs
 	$(BIN)/dmpctl evaluate $(DEMO)/runs --out $(DEMO)/report
+
+# The studies behind the defaults (BENCHMARKS.md, "Defaults decided by study"; the README's headline table):
+# robots 0-9 x teachers 1, 11, 800 holes per alternative; the hybrid variants and the search reuse the task
+# chain's learned cells. Six sweeps of 10-30 min each on 2 cores; each sweep can be resumed (dmpctl sweep --out DIR --resume).
+DEFAULTS := build/study-defaults
+SWEEP_DEFAULTS := $(BIN)/dmpctl sweep --robots 0-9 --workers 2 --no-report
+study-defaults: install
+	rm -rf $(DEFAULTS)
+	$(SWEEP_DEFAULTS) --teachers 1,11 --strategy positional,hybrid --space joint --press add --friction 0 --out $(DEFAULTS)/joint
+	$(SWEEP_DEFAULTS) --teachers 1,11 --strategy positional,hybrid --space task --press add --friction 0 --out $(DEFAULTS)/task
+	for v in "max03:--press max --friction 0.3" "max:--press max --friction 0" "zero:--press max --friction 0.3 --force-reference zero"; do \
+		name=$${v%%:*}; mkdir -p $(DEFAULTS)/$$name && cp -al $(DEFAULTS)/task/cells $(DEFAULTS)/$$name/cells && \
+		$(SWEEP_DEFAULTS) --teachers 1,11 --strategy hybrid --space task $${v#*:} --out $(DEFAULTS)/$$name || exit 1; \
+	done
+	mkdir -p $(DEFAULTS)/search && cp -al $(DEFAULTS)/task/cells $(DEFAULTS)/search/cells
+	$(SWEEP_DEFAULTS) --teachers 11 --strategy search --space task --out $(DEFAULTS)/search
+	$(BIN)/dmpctl compare $(DEFAULTS)/joint $(DEFAULTS)/task --strategy positional
+	$(BIN)/dmpctl compare $(DEFAULTS)/joint $(DEFAULTS)/task --strategy hybrid
+	$(BIN)/dmpctl compare $(DEFAULTS)/task $(DEFAULTS)/max03 --strategy hybrid
+	$(BIN)/dmpctl compare $(DEFAULTS)/max $(DEFAULTS)/max03 --strategy hybrid
+	$(BIN)/dmpctl compare $(DEFAULTS)/max03 $(DEFAULTS)/zero --strategy hybrid
+	$(BIN)/dmpctl compare $(DEFAULTS)/task $(DEFAULTS)/max03 --strategy positional --strategy-b hybrid
 
 # A study (docs/howto/studies.md): 3 simulated robots x 2 teachers x the thesis grid x three strategies, 720 episodes.
 study: install

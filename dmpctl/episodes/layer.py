@@ -221,7 +221,7 @@ def run_episodes(jobs: Sequence[Job], cell: Cell, strategies: Strategies, sink: 
 def _attempts(job: Job, cell: Cell, strategies: Strategies, sink: Sink) -> None:
     strategy = strategies.make(job.strategy)
     iterative, n = strategies.iterative(job.strategy), strategies.attempts(job.strategy)
-    taught = False  # an iterative strategy learns from successful attempts only: none, nothing learned
+    succeeded = False  # an iterative strategy learns from successful attempts only: none, nothing learned
     for it in range(1, n + 1):
         cell.start(job, it)
         log = execute(cell.driver, job.plan, strategy, cell.robot, cell.safety, cell.observe)
@@ -233,8 +233,8 @@ def _attempts(job: Job, cell: Cell, strategies: Strategies, sink: Sink) -> None:
             it, verdict, log.outcome, log.stop, bool(log.protective_stop), log.peak_force, len(log.t),
             float(log.duration_s), float(log.wall_s), compute_stats(log), result,
         )  # fmt: skip
-        taught = taught or verdict.success
-        learned = strategy.learned() if iterative and it == n and taught else None
+        succeeded = succeeded or verdict.success
+        learned = strategy.learned() if iterative and it == n and succeeded else None
         sink(Episode(job, record, log_table(log, it), learned))
         cell.finish(log)
 

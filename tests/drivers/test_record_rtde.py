@@ -159,6 +159,17 @@ def _record_cli(*args: object) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
 
 
+def _one_second_into_the_first_demo(proc: subprocess.Popen) -> list[str]:
+    """Read ``proc``'s stderr until the first demonstration starts recording, then wait 1 s; the lines read."""
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if "Recording demonstration 1/2" in line:
+            break
+    time.sleep(1.0)
+    return lines
+
+
 @pytest.mark.realtime
 @pytest.mark.parametrize("eseries", [False, True], ids=["cb3-125hz", "eseries-500hz-loaded"])
 def test_record_with_the_ft300_two_demos_on_one_clock(tmp_path, eseries):
@@ -222,12 +233,7 @@ def test_an_ft300_lost_mid_demo_ends_it_in_one_line_and_keeps_what_was_recorded(
     with FakeFT300(_sensor) as ft, emulator("--hand-amplitude", "0") as emu:
         proc = _record_cli("--rtde", emu.host, "--wrench", f"ft300:{ft.path}", "--demos", 2, "--duration", 3,
                            "--out", tmp_path / "bags")  # fmt: skip
-        lines = []
-        for line in proc.stderr:
-            lines.append(line)
-            if "Recording demonstration 1/2" in line:
-                break
-        time.sleep(1.0)
+        lines = _one_second_into_the_first_demo(proc)
         ft.unplug() if fault == "unplug" else ft.pause()
         _, rest = proc.communicate(timeout=60)
         err = "".join(lines) + rest
@@ -250,12 +256,7 @@ def test_a_controller_lost_mid_demo_ends_it_in_one_line_and_keeps_the_bag(tmp_pa
     bag kept (finalised, readable); ur_rtde's own lines are in the log, not on the console."""
     with emulator() as emu:
         proc = _record_cli("--rtde", emu.host, "--demos", 2, "--duration", 3, "--out", tmp_path / "bags")
-        lines = []
-        for line in proc.stderr:
-            lines.append(line)
-            if "Recording demonstration 1/2" in line:
-                break
-        time.sleep(1.0)
+        lines = _one_second_into_the_first_demo(proc)
         emu.kill()
         out, rest = proc.communicate(timeout=60)
     err = "".join(lines) + rest
