@@ -48,12 +48,19 @@ format: install
 docs: install
 	$(BIN)/mkdocs build --strict --quiet
 
+# The suite but the real-time UR emulator tests on up to 4 cores (pytest-xdist), then those alone, on a machine
+# no other test loads (their 500 Hz loop misses deadlines under load). Bytecode caching on whatever the shell
+# says (PYTHONDONTWRITEBYTECODE): the suite starts Python processes by the hundred (workers, pools, commands),
+# and without the cache every one of them compiles dmpctl's sources again (collection alone 9.4 s -> 4.5 s).
+PYTEST := env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest
+PARALLEL := -n auto --maxprocesses 4
 test: install lint browser docs
-	$(BIN)/python -m pytest
+	$(PYTEST) -m "not realtime" $(PARALLEL)
+	$(PYTEST) -m realtime
 
 # everything but the tests that run the UR controller emulator in real time (marker `realtime`)
 test-fast: install lint docs
-	$(BIN)/python -m pytest -m "not realtime"
+	$(PYTEST) -m "not realtime" $(PARALLEL)
 
 bench: install
 	$(BIN)/python bench/run.py

@@ -171,12 +171,13 @@ def test_peak_penetration_under_the_60_n_press(clearance_mm: float) -> None:
     """The peg pressed with 60 N on the block's top beside the hole (axial) and against the bore's wall 15 mm
     down (lateral): its deepest contact stays within 20 % of the radial clearance.
 
-    Measured (MuJoCo 4.1, the contact parameters of dmpctl.sim.scene; sampled every 10 ms while the press
-    builds, every 1 ms in the 0.3 s hold): 1.8 mm: axial 1.7 µm, lateral 6.3 µm (0.2 % and 0.7 % of 0.9 mm);
-    0.6 mm: 1.7 µm and 2.9 µm (0.6 % and 1.0 % of 0.3 mm); also 0.2 mm: 2.3 and 1.8 µm (2.3 %, 1.8 %) and
-    0.1 mm: 1.4 and 2.5 µm (2.7 %, 4.9 %). Under the press the peg tilts ~0.4° on the stiff arm, so its
-    tip's centre stands ~34 µm *above* the top while its edge sinks 1.7 µm: the tip height is not a
-    penetration.
+    Measured (MuJoCo 4.2, the contact parameters of dmpctl.sim.scene; the command ramped 4 µm (axial) and
+    8 µm (lateral) per 10 ms, sampled every 10 ms while the press builds, every 1 ms in the 0.3 s hold):
+    1.8 mm: axial 6.3 µm, lateral 4.8 µm (0.7 % and 0.5 % of 0.9 mm); 0.6 mm: 7.6 and 4.2 µm (2.5 %, 1.4 %);
+    also 0.2 mm: 7.4 and 2.1 µm (7.4 %, 2.1 %) and 0.1 mm: 5.2 and 4.8 µm (10.5 %, 9.5 %). A ramp four times
+    slower sinks less (1.7 µm axial at 1.8 mm, 2.7 % at 0.1 mm): the faster one is the harder case, and a
+    quarter of the time. Under the press the peg tilts ~0.4° on the stiff arm, so its tip's centre stands
+    ~34 µm *above* the top while its edge sinks: the tip height is not a penetration.
     """
     d = None if clearance_mm == 1.8 else _diameter(clearance_mm)
     radial = clearance_mm / 2000.0
@@ -185,8 +186,8 @@ def test_peak_penetration_under_the_60_n_press(clearance_mm: float) -> None:
     rim = np.asarray(scenario.TAUGHT_HOLE_TOP, dtype=float)
     results = {}
     for name, (xy, z_to, direction, step) in {
-        "axial": ((0.015, 0.0), 0.0002, np.array([0.0, 0.0, -1.0]), 1e-6),
-        "lateral": ((0.0, 0.0), -0.015, np.array([1.0, 0.0, 0.0]), 2e-6),
+        "axial": ((0.015, 0.0), 0.0002, np.array([0.0, 0.0, -1.0]), 4e-6),
+        "lateral": ((0.0, 0.0), -0.015, np.array([1.0, 0.0, 0.0]), 8e-6),
     }.items():
         qs, qds = vertical_path(xy, 0.005, z_to, speed=0.01)
         drv.reset(qs[0])
