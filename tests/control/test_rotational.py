@@ -107,3 +107,37 @@ def test_hybrid_adds_the_rotation_only_when_asked(monkeypatch):
     turned = so3_log(finals[True][1] @ R0.T)
     assert turned[2] > 0 and np.linalg.norm(turned[:2]) < 1e-3 * turned[2]  # about base z, the torque's way
     assert np.linalg.norm(finals[True][0] - p0) < 1e-6  # about the tool point: it does not move
+
+
+def test_search_turns_before_the_bore_too_when_asked():
+    """The search with the rotational admittance turns by the torque about the tip from its first tick (a
+    misaligned peg may enter the bore and jam during the approach, which the insert phase never reaches);
+    without it the tool's orientation is the plan's."""
+    from dmpctl.control.admittance import default_rotational_gains
+    from dmpctl.control.loop import PHASE_APPROACH, Tick
+    from dmpctl.control.plan import JointTrajectory, Plan
+    from dmpctl.control.strategies.hybrid import HybridSettings
+    from dmpctl.control.strategies.search import Search, SearchSettings
+    from dmpctl.robot.model import RobotModel
+    from dmpctl.sim.scene import Q_REF
+
+    robot = RobotModel.load()
+    t = np.arange(0, 1.0001, DT)
+    Q = np.repeat(Q_REF[None], len(t), 0)
+    traj = JointTrajectory(t, Q, np.zeros_like(Q))
+    tilt_torque = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0])  # 0.3 N·m about base x, no force
+    finals = {}
+    for on in (False, True):
+        hybrid = HybridSettings(rotational=default_rotational_gains() if on else None)
+        s = Search(SearchSettings(hybrid=hybrid))
+        s.begin(Plan(0, traj), robot, DT)
+        for k in range(50):
+            cmd = s.step(Tick(k, k * DT, Q_REF, tilt_torque))
+            assert cmd.phase == PHASE_APPROACH
+        finals[on] = robot.fk(cmd.q)
+    p0, R0 = robot.fk(Q_REF)
+    assert np.abs(finals[False][1] - R0).max() < 1e-9
+    turned = so3_log(finals[True][1] @ R0.T)
+    # about base x, the torque's way
+    assert turned[0] > 1e-4 and np.linalg.norm(turned[1:]) < 1e-3 * turned[0]
+    assert np.linalg.norm(finals[True][0] - p0) < 1e-6  # about the tool point

@@ -169,3 +169,35 @@ def test_a_hole_beyond_the_search_radius_ends_the_search(robot, insert):
     # the search pressed with its force (mean over the search, the fake has no friction or noise)
     assert np.mean(log.wrench[searched, 2][50:]) == pytest.approx(st.press_n, rel=0.1)
     assert np.hypot(log.offset[searched, 0], log.offset[searched, 1]).max() <= st.radius_m + 0.0005
+
+
+class _BlockedBore(PointMassTool):
+    """The fake's chamfered hole with a floor at the bottom of its chamfer: the peg sinks into the chamfer
+    but never past it (as a misaligned peg rests on a tight bore's edge)."""
+
+    def contact(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        f = super().contact(p, v)
+        pen = -(p[2] - self.rim[2]) - 0.0011  # the floor 1.1 mm below the rim, under the 1 mm chamfer
+        if pen > 0:
+            f[2] += self.k_env * pen - self.d_env * min(v[2], 0.0)
+        return f
+
+
+def test_a_rejected_candidate_is_not_taken_up_again_at_the_same_spot(robot, insert):
+    """A peg that drops into the chamfer but cannot enter the bore is rejected (it never reaches confirm_m);
+    the next candidate must lie half a pitch on, so the spiral goes on searching. Before, the peg still
+    resting in the chamfer was a new candidate at the next tick: the search cycled at one spot."""
+    rim = RIM + np.array([0.0015, 0.0, 0.0])  # the contact lands on the chamfer
+    drv = _BlockedBore(robot, insert.q[0], rim)
+    st = replace(SearchSettings(**DEPTH), radius_m=0.006, time_limit_s=6.0)
+    log = run_search(drv, insert, robot, st)
+    assert log.stop == STOP_SEARCH, log.reason
+    info = log.info
+    assert info["rejected_candidates"] >= 1 and drv.insertion_depth() < 0.0012
+    t_search = log.t[log.phase == PHASE_SEARCH][0]
+    searching = (log.phase == PHASE_SEARCH) & (log.t > t_search + 0.5 * st.time_limit_s)
+    # in the second half of the search the tool still travels the spiral, not held at one spot (measured: it
+    # spans 2.0 mm there, after 7 candidates in all; cycling at one spot, 0.02 mm)
+    xy = log.offset[searching, :2]
+    assert np.hypot(*(xy.max(0) - xy.min(0))) > 0.5 * st.pitch_m
+    assert info["rejected_candidates"] >= 3

@@ -241,3 +241,25 @@ def test_summary_rows_carry_the_holes_clearance_and_largest_tilt():
     assert table[60.0]["clearance_mm"] == 0.6 and table[60.0]["tilt_deg"] == 0.0
     assert table["all"]["clearance_mm"] is None and table["all"]["tilt_deg"] == 9.5  # two clearances: none
     assert (table[30.0]["n"], table[30.0]["successes"]) == (2, 1)
+
+
+def test_the_rotational_admittance_frees_a_peg_that_jams_in_a_misaligned_tight_bore(tmp_path):
+    """Search, ideal robot, a vertical descent into a 0.2 mm hole tilted 3° more than the plan knows: the peg
+    enters the bore during the approach and jams in two-point contact (Whitney: 0.2 mm / 3° ≈ 4 mm down),
+    which the search takes for a surface. Without the rotational admittance it never gets deeper; with it the
+    walls' torque turns the peg and it inserts."""
+    from dmpctl.episodes.settings import strategy_settings
+
+    robot = RobotModel.load()
+    seat = np.asarray(scenario.TAUGHT_HOLE_TOP, dtype=float) - np.array([0.0, 0.0, scenario.HOLE_DEPTH])
+    hole = {"hole_id": 1, "radius_mm": 0.0, "angle_deg": 0.0, "x": seat[0], "y": seat[1], "z": seat[2],
+            "file": "h.csv", "samples": 1201, "duration_s": 12.0}  # fmt: skip
+    d = write_sim_generate_dir(tmp_path / "g", [hole], {"h.csv": _axis_descent(robot, seat, np.eye(3), 12.0)}, seat,
+                               scenario.TOOL_DOWN)  # fmt: skip
+    rows = {}
+    for on in (False, True):
+        settings = strategy_settings(rotational=on, phase_stop=True, hole_diameter_m=0.0104)
+        (rows[on],) = execute_sim(d, tmp_path / f"runs_{on}", "search", errors=SimErrors.none(), workers=1,
+                                  settings=settings, hole_diameter=0.0104, hole_tilt=(3.0, 30.0))  # fmt: skip
+    assert not rows[False]["success"] and rows[False]["depth_mm"] < 8.0, rows[False]
+    assert rows[True]["success"] and rows[True]["depth_mm"] > 20.0, rows[True]

@@ -217,6 +217,7 @@ class Search(Hybrid):
         self.t_phase = 0.0
         self.path_m = 0.0
         self.rejected = 0
+        self.rejected_at: np.ndarray | None = None  # where the attractor was at the last rejected candidate
         self.found_xy: list[float] | None = None
         self.lateral_at_drop: list[float] | None = None
         self.outcome = "no contact"
@@ -250,6 +251,7 @@ class Search(Hybrid):
         st = self.search
         f_ref = self.reference(self.s)
         dx, dv, wf = self.force.step(self.wrench(tick), f_ref)
+        self.rotate(tick.q, wf, dx, dv)
         z = self._tool_z(tick.q)
         if self.rim_nominal is not None:
             over_rim = z > self.rim_nominal + self.goal_offset_z() - st.rim_band_m
@@ -322,10 +324,10 @@ class Search(Hybrid):
                 self.z_surface = z
             adm = self.press_adm
             x, xv = adm.step(wf[: adm.gains.n], self._press_reference()[: adm.gains.n])
-            return self._command(self._pad(x), self._pad(xv), 0.0, PHASE_SEARCH)
+            return self._turned_command(tick, wf, x, xv)
         drop = self.z_surface - z
         if self.confirming is None:
-            if drop >= st.drop_m:  # height criterion: candidate, stop the attractor, go compliant
+            if drop >= st.drop_m and self._new_spot():  # height criterion: candidate, stop, go compliant
                 self.confirming = tick.t
                 if self.flat is None:  # the first drop this soon: the contact was on the chamfer, not the top
                     self.flat = tick.t - self.t_contact > st.flat_s
@@ -352,10 +354,29 @@ class Search(Hybrid):
                 self.flat = True if self.flat is None else self.flat
                 self.confirming = None
                 self.rejected += 1
+                self.rejected_at = self.disp.copy()
                 self.press_adm.x, self.press_adm.v = self.confirm_adm.x.copy(), self.confirm_adm.v.copy()
         adm = self.confirm_adm if self.confirming is not None else self.press_adm
         x, xv = adm.step(wf[: adm.gains.n], self._press_reference()[: adm.gains.n])
-        return self._command(self._pad(x), self._pad(xv), 0.0, PHASE_SEARCH)
+        return self._turned_command(tick, wf, x, xv)
+
+    def _new_spot(self) -> bool:
+        """A candidate only where none was rejected: half a pitch on from the last rejected one. Without it a
+        peg resting in the chamfer (still below the drop height after a rejection) was taken up again at the
+        next tick, and the search cycled at one spot, 0.6 s per candidate, until its time ran out."""
+        if self.rejected_at is None:
+            return True
+        return float(np.hypot(*(self.disp - self.rejected_at))) >= 0.5 * self.search.pitch_m
+
+    def _turned_command(self, tick: Tick, wf: np.ndarray, x: np.ndarray, xv: np.ndarray) -> Command:
+        """The search phase's command: the translational offset ``x``, ``xv`` and, with the rotational
+        admittance, its turn. It turns in every phase, not only in the bore: a misaligned peg may enter the
+        bore during the approach and jam there, taken for a surface (a tilt unknown to the plan), and only the
+        turn frees it; on a surface the torque about the tip is the edge's press, which turns the peg flush
+        with the face, towards the hole's axis."""
+        dx, dv = self._pad(x), self._pad(xv)
+        self.rotate(tick.q, wf, dx, dv)
+        return self._command(dx, dv, 0.0, PHASE_SEARCH)
 
     def _pad(self, x: np.ndarray) -> np.ndarray:
         out = np.zeros(6)
@@ -397,7 +418,7 @@ class Search(Hybrid):
         rate = min(self.rate(tick.q), self._touch_rate(self._tool_z(tick.q)))
         dx, dv, wf = self.force.step(self.wrench(tick), self.reference(self.s))
         # in the bore the walls' torque about the tip turns a misaligned peg towards the axis (with
-        # HybridSettings.rotational; before the entry the surface's friction would turn it the wrong way)
+        # HybridSettings.rotational, as in every phase before)
         self.rotate(tick.q, wf, dx, dv)
         cmd = self._command(dx, dv, rate, PHASE_SETTLE if self.s >= self.traj.duration else PHASE_INSERT)
         self.advance(rate)
