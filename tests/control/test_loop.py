@@ -24,7 +24,7 @@ from dmpctl.control.loop import (
     TickLimits,
 )
 from dmpctl.control.plan import ForceProfile, JointTrajectory
-from dmpctl.control.strategies.hybrid import HybridSettings
+from dmpctl.control.strategies.hybrid import HybridSettings, VelocityStepLimit
 from dmpctl.drivers.base import DriverState
 from dmpctl.robot.ik import ik, ik_path
 from dmpctl.robot.model import RobotModel
@@ -242,6 +242,32 @@ def test_tick_limits_apply_the_margin(robot):
         DT,
     )
     assert bad is not None and bad[0] == STOP_SPEED
+
+
+def test_a_velocity_step_the_executor_would_refuse_is_scaled_to_its_limit_and_no_other(robot):
+    """VelocityStepLimit against the executor's own check (TickLimits): every shaped velocity passes it, a
+    change within the limit is sent bit for bit, and a shaped change keeps its direction."""
+    lim = TickLimits.of(robot)
+    step = VelocityStepLimit(lim.amax, DT)
+    rng = np.random.default_rng(7)
+    q, last = Q_REF.copy(), np.zeros(6)
+    shaped = 0
+    for k in range(400):
+        raw = 0.9 * last + rng.normal(0.0, 1.0, 6) * lim.amax * DT * (0.3 if k % 3 else 3.0)
+        out = step(raw.copy())
+        # positions held, so only the velocity's change is judged (and 0.9: it stays far below the speed limit)
+        assert lim.check(q, out, q, last, np.zeros(6), DT) is None, k
+        refused = lim.check(q, raw, q, last, np.zeros(6), DT) is not None
+        if refused:
+            shaped += 1
+            change, wanted = out - last, raw - last
+            cos = change @ wanted / (np.linalg.norm(change) * np.linalg.norm(wanted))
+            assert cos == pytest.approx(1.0, abs=1e-12)
+            assert np.max(np.abs(change) / (lim.amax * DT)) == pytest.approx(0.99, rel=1e-9)
+        else:
+            np.testing.assert_array_equal(out, raw)
+        last = out
+    assert 50 < shaped < 200  # both kinds of step were asked for
 
 
 # ----------------------------------------------------------------------------------------- no force sensor

@@ -53,6 +53,7 @@ from dmpctl.control.loop import (
     End,
     Kinematics,
     Tick,
+    TickLimits,
 )
 from dmpctl.control.plan import ForceProfile, JointTrajectory, Plan
 
@@ -218,6 +219,32 @@ class CartesianMap:
         return Q, Qd
 
 
+class VelocityStepLimit:
+    """Keeps the change of the commanded joint velocity per tick within the executor's acceleration limits.
+
+    The admittance limits each Cartesian axis's acceleration, but a peg that jams in a tight bore (a force
+    changing by 40 N from one tick to the next) drives two or three axes at their limit at once, in
+    alternating directions, and their sum mapped to the wrist through the Jacobian asked for more than the
+    wrist's 15 rad/s²: the executor refused the command and stopped the robot. Only such a step, one the
+    executor would refuse, is scaled down (to 99 % of the limit, in its own direction); every other command is
+    sent as it was computed. The positions are not touched: they follow the admittance's own
+    acceleration-limited offset; what chattered was the velocity it hands on as feed-forward.
+    """
+
+    def __init__(self, amax: np.ndarray, dt: float) -> None:
+        self.step_max = np.asarray(amax, dtype=float) * dt
+        # the velocity of the previous command: the executor holds the start at rest before the first one
+        self.last = np.zeros_like(self.step_max)
+
+    def __call__(self, qd: np.ndarray) -> np.ndarray:
+        change = qd - self.last
+        over = float(np.max(np.abs(change) / self.step_max))
+        if over > 1.0:
+            qd = self.last + change * (0.99 / over)
+        self.last = qd
+        return qd
+
+
 class ForceLoop:
     """Filtered force against a reference → admittance offset (the force half of hybrid control)."""
 
@@ -274,6 +301,7 @@ class Hybrid:
         self.max_ticks = int(np.ceil(st.max_time_factor * self.traj.duration / dt)) + self.settle_left
         self.done = False
         self.rot = None if st.rotational is None else RotationalAdmittance(st.rotational, dt)
+        self.velocity_step = VelocityStepLimit(TickLimits.of(robot).amax, dt)
         # from the sensor origin to the tool point, in tool0 axes (the TCP frame has tool0's axes)
         tcp = np.asarray(getattr(robot, "tcp", scenario.TCP_DEFAULT), dtype=float)
         self.sensor_to_tcp = tcp - np.array([0.0, 0.0, scenario.FT_OFFSET_Z])
@@ -357,7 +385,7 @@ class Hybrid:
         self.rotate(tick.q, wf, dx, dv)
         q, qd = self.map.joints(self.s, dx, dv, rate)
         phase = PHASE_SETTLE if self.s >= self.traj.duration else PHASE_TRACK
-        cmd = Command(q, qd, self.s, rate, dx[:3].copy(), phase)
+        cmd = Command(q, self.velocity_step(qd), self.s, rate, dx[:3].copy(), phase)
         self.advance(rate)
         return cmd
 

@@ -237,7 +237,7 @@ class Search(Hybrid):
             dv[:2] += self.attractor.velocity
         dx[2] += self.z_shift
         q, qd = self.map.joints(self.s, dx, dv, rate)
-        return Command(q, qd, self.s, rate, dx[:3].copy(), phase)
+        return Command(q, self.velocity_step(qd), self.s, rate, dx[:3].copy(), phase)
 
     def step(self, tick: Tick) -> Command | End:
         if self.phase == PHASE_APPROACH:
