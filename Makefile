@@ -125,11 +125,13 @@ study-clearance: install
 		if [ -n "$$first" ]; then mkdir -p $$out && cp -al $$first/cells $$out/cells; fi; \
 		$(SWEEP_CLEARANCE) --tilt-spread $$t --hole-diameter $$d --strategy positional,hybrid,search --out $$out \
 			|| exit 1; [ -n "$$first" ] || first=$$out; done; done
-	for r in "search:3:" "search_rotational:3:--rotational" "search_rotational_phasestop:3:--rotational --phase-stop" \
-		"search_t1.5:1.5:" "search_rotational_phasestop_t1.5:1.5:--rotational --phase-stop"; do \
-		name=$${r%%:*}; rest=$${r#*:}; out=$(CLEARANCE)/misaligned/$$name; \
+	for r in "search:3:search:" "search_rotational:3:search:--rotational" \
+		"search_rotational_phasestop:3:search:--rotational --phase-stop" "search_t1.5:1.5:search:" \
+		"search_rotational_phasestop_t1.5:1.5:search:--rotational --phase-stop" "positional_hybrid:3:positional,hybrid:" \
+		"hybrid_rotational_phasestop:3:hybrid:--rotational --phase-stop" "align:3:align:"; do \
+		name=$${r%%:*}; rest=$${r#*:}; tilt=$${rest%%:*}; rest=$${rest#*:}; out=$(CLEARANCE)/misaligned/$$name; \
 		mkdir -p $$out && cp -al $(CLEARANCE)/tilt0/d12/cells $$out/cells && $(SWEEP_CLEARANCE) --hole-diameter 10.4 \
-			--hole-tilt $${rest%%:*} --tilt-azimuth 30 --strategy search $${rest#*:} --out $$out || exit 1; done
+			--hole-tilt $$tilt --tilt-azimuth 30 --strategy $${rest%%:*} $${rest#*:} --out $$out || exit 1; done
 	$(BIN)/dmpctl compare $(CLEARANCE)/misaligned/search $(CLEARANCE)/misaligned/search_rotational --strategy search
 	$(BIN)/dmpctl compare $(CLEARANCE)/misaligned/search_rotational $(CLEARANCE)/misaligned/search_rotational_phasestop \
 		--strategy search

@@ -3,8 +3,9 @@
 Reads the sweeps `make study-clearance` ran into DIR (``tilt<T>/d<D>/summary.json``: generate --tilt-spread T
 — the holes tilted up to T°, the plans knowing it — and --hole-diameter D; ``misaligned/<name>/summary.json``:
 the cell's holes tilted beyond what the plans know) and writes DIR/study.md (the tables, Wilson 95 %
-intervals), DIR/success_vs_clearance.png and DIR/report.html; prints the tables. Every number comes from the
-sweeps' own summaries: nothing is recomputed but the layout.
+intervals, and the peak force of the successful episodes: median and largest, beside the issue's 60 N),
+DIR/success_vs_clearance.png and DIR/report.html; prints the tables. The rates come from the sweeps' own
+summaries, the peak forces from their episodes (``episodes.jsonl``): nothing is recomputed but the layout.
 
     python bench/study_clearance.py build/study-clearance
 """
@@ -20,6 +21,16 @@ from typing import Any
 PEG_MM = 10.2
 
 
+def success_peaks(sweep: Path, strategy: str) -> list[float]:
+    """Peak force [N] of every successful episode of ``strategy`` in the sweep (an iterative strategy's last
+    attempt)."""
+    from dmpctl.stages.sweep import read_episodes
+
+    eps = read_episodes(sweep / "episodes.jsonl", repair=False)
+    return [float(e["rows"][-1]["peak_force_n"]) for key, e in eps.items()
+            if key[3] == strategy and e["rows"][-1]["success"]]  # fmt: skip
+
+
 def load(out: Path) -> list[dict[str, Any]]:
     """One row per (sweep, strategy): the pooled rate, the worst radius and the sweep's cell."""
     rows = []
@@ -33,6 +44,7 @@ def load(out: Path) -> list[dict[str, Any]]:
             pooled = next(r for r in mine if r["radius_mm"] == "all")
             radii = [r for r in mine if r["radius_mm"] != "all"]
             worst = min(radii, key=lambda r: r["rate"])
+            peaks = sorted(success_peaks(path.parent, s))
             rows.append({
                 "group": group, "sweep": name,
                 "strategy": s + (" + rotational" if settings.get("rotational") else "")
@@ -43,6 +55,8 @@ def load(out: Path) -> list[dict[str, Any]]:
                 "n": pooled["n"], "successes": pooled["successes"], "rate": pooled["rate"],
                 "ci_low": pooled["ci_low"], "ci_high": pooled["ci_high"],
                 "worst_radius_mm": worst["radius_mm"], "worst_rate": worst["rate"],
+                "peak_median_n": peaks[len(peaks) // 2] if peaks else None,
+                "peak_max_n": peaks[-1] if peaks else None,
                 "robots": len(doc["robots"]), "peak_tilt_deg": max(float(r.get("tilt_deg") or 0.0) for r in mine),
             })  # fmt: skip
     return rows
@@ -60,15 +74,21 @@ def worst(r: dict[str, Any]) -> str:
     return f"{100 * r['worst_rate']:.0f} % at {r['worst_radius_mm']:g} mm"
 
 
+def peaks(r: dict[str, Any]) -> str:
+    """The successes' peak force: median / largest [N]."""
+    return "–" if r["peak_max_n"] is None else f"{r['peak_median_n']:.0f} / {r['peak_max_n']:.0f}"
+
+
 def markdown(rows: list[dict[str, Any]]) -> str:
     head = ("| strategy | clearance [mm] | tilt known [°] | tilt unknown [°] | success | rate | 95 % CI (Wilson) "
-            "| worst radius |\n|---|---:|---:|---:|---:|---:|---:|---:|")  # fmt: skip
+            "| worst radius | peak force of successes, median / max [N] |\n"
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|")  # fmt: skip
     lines = [head]
     for r in ordered(rows):
         lines.append(
             f"| {r['strategy']} | {r['clearance_mm']:g} | ≤ {r['known_tilt_deg']:g} | {r['unknown_tilt_deg']:g} "
             f"| {r['successes']}/{r['n']} | {100 * r['rate']:.1f} % | {100 * r['ci_low']:.1f}–{100 * r['ci_high']:.1f} % "
-            f"| {worst(r)} |"
+            f"| {worst(r)} | {peaks(r)} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -126,11 +146,11 @@ def main(argv: list[str]) -> int:
 
     body = html.table(
         ("strategy", "clearance [mm]", "tilt known ≤ [°]", "tilt unknown [°]", "successes", "rate",
-         "95 % interval (Wilson)", "worst radius"),
+         "95 % interval (Wilson)", "worst radius", "peak force of successes, median / max [N]"),
         [(r["strategy"], f"{r['clearance_mm']:g}", f"{r['known_tilt_deg']:g}", f"{r['unknown_tilt_deg']:g}",
           f"{r['successes']}/{r['n']}", percent(r["rate"]),
           f"{percent(r['ci_low'])} – {percent(r['ci_high'])}",
-          worst(r)) for r in ordered(rows)],
+          worst(r), peaks(r)) for r in ordered(rows)],
     )  # fmt: skip
     page = html.page("dmpctl — success against hole clearance and tilt",
                      [("Success per cell (pooled over radii)", body),
