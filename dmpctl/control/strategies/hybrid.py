@@ -224,11 +224,12 @@ class VelocityStepLimit:
 
     The admittance limits each Cartesian axis's acceleration, but a peg that jams in a tight bore (a force
     changing by 40 N from one tick to the next) drives two or three axes at their limit at once, in
-    alternating directions, and their sum mapped to the wrist through the Jacobian asked for more than the
-    wrist's 15 rad/s²: the executor refused the command and stopped the robot. Only such a step, one the
-    executor would refuse, is scaled down (to 99 % of the limit, in its own direction); every other command is
-    sent as it was computed. The positions are not touched: they follow the admittance's own
-    acceleration-limited offset; what chattered was the velocity it hands on as feed-forward.
+    alternating directions; when the search then stopped the plan's own velocity in the same tick, the sum
+    mapped to the wrist through the Jacobian asked for more than the wrist's 15 rad/s², and the executor
+    refused the command and stopped the robot. Only such a step, one the executor would refuse, is scaled down
+    (to 99 % of the limit, in its own direction); every other command is sent as it was computed. The
+    positions are not touched (they follow the admittance's acceleration-limited offset and the plan): a
+    position step the executor would refuse is still refused.
     """
 
     def __init__(self, amax: np.ndarray, dt: float) -> None:
