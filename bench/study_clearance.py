@@ -116,8 +116,9 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
             ]
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=s)
         ax.set_xscale("log")
-        ax.set_xlim(0.15, 2.4)
-        ax.set_xticks(sorted({r["clearance_mm"] for r in grid}))
+        clearances = sorted({r["clearance_mm"] for r in grid})
+        ax.set_xlim(clearances[0] / 1.4, clearances[-1] * 1.4)  # every clearance inside, 0.1 mm too
+        ax.set_xticks(clearances)
         ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xlabel("diametral clearance [mm] (peg Ø 10.2 mm)")
