@@ -143,6 +143,7 @@ def test_search_turns_before_the_bore_too_when_asked():
     assert np.linalg.norm(finals[True][0] - p0) < 1e-6  # about the tool point
 
 
+@pytest.mark.parametrize("strategy", ["hybrid", "search"])
 @pytest.mark.parametrize(
     ("torque_nm", "expect_s"),
     [
@@ -151,13 +152,13 @@ def test_search_turns_before_the_bore_too_when_asked():
         (0.5, None),  # turning at 0.012 rad/s: until the turn stops at the ±3° limit, then the settle
     ],
 )
-def test_the_search_settle_waits_while_the_rotational_admittance_still_turns_the_peg(torque_nm, expect_s):
-    """At the plan's end the search's settle (1.5 s) waits while the admittance turns the peg faster than
-    0.002 rad/s, for at most 10 s: a jammed peg the walls still turn is not done."""
+def test_the_settle_waits_while_the_rotational_admittance_still_turns_the_peg(strategy, torque_nm, expect_s):
+    """At the plan's end the settle (1.5 s) waits while the admittance turns the peg faster than 0.002 rad/s,
+    for at most 10 s: a jammed peg the walls still turn is not done (hybrid, and the search's insertion)."""
     from dmpctl.control.admittance import default_rotational_gains
     from dmpctl.control.loop import PHASE_INSERT, End, Tick
     from dmpctl.control.plan import JointTrajectory, Plan
-    from dmpctl.control.strategies.hybrid import HybridSettings
+    from dmpctl.control.strategies.hybrid import Hybrid, HybridSettings
     from dmpctl.control.strategies.search import Search, SearchSettings
     from dmpctl.robot.model import RobotModel
     from dmpctl.sim.scene import Q_REF
@@ -166,9 +167,12 @@ def test_the_search_settle_waits_while_the_rotational_admittance_still_turns_the
     t = np.arange(0, 1.0001, DT)
     Q = np.repeat(Q_REF[None], len(t), 0)
     gains = default_rotational_gains()
-    s = Search(SearchSettings(hybrid=HybridSettings(rotational=gains)))
+    hybrid = HybridSettings(rotational=gains)
+    s = Hybrid(hybrid) if strategy == "hybrid" else Search(SearchSettings(hybrid=hybrid))
     s.begin(Plan(0, JointTrajectory(t, Q, np.zeros_like(Q))), robot, DT)
-    s.phase, s.s = PHASE_INSERT, float(t[-1])  # inserted, the plan at its end
+    s.s = float(t[-1])  # the plan at its end
+    if strategy == "search":
+        s.phase = PHASE_INSERT  # inserted
     wrench = np.array([0.0, 0.0, 0.0, torque_nm, 0.0, 0.0])
     k = 0
     while not isinstance(s.step(Tick(k, k * DT, Q_REF, wrench)), End):
@@ -179,3 +183,4 @@ def test_the_search_settle_waits_while_the_rotational_admittance_still_turns_the
         expect_s = gains.max_angle / w + w / (2 * gains.max_accel) + 1.5
         assert s.rot.rotvec @ s.rot.rotvec == pytest.approx(gains.max_angle**2, rel=1e-6)
     assert k * DT == pytest.approx(expect_s, abs=0.1)
+    assert s.result()["turn_wait_s"] == pytest.approx(expect_s - 1.5, abs=0.1)

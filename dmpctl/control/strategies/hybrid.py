@@ -99,6 +99,11 @@ class HybridSettings:
       profile says (pure compliance: the ablation that shows what the learned force adds).
     * ``rotational``: the rotational part of the admittance (None: off, the thesis's controller; gains and
       their reasons: :func:`dmpctl.control.admittance.default_rotational_gains`).
+    * ``turning_rad_s``, ``turn_wait_s``: with the rotational admittance, the settle at the plan's end waits
+      while the admittance still turns the tool faster than 0.002 rad/s, for at most 10 s. Phase stopping
+      measures the error to the compliant command, so it does not hold back a plan whose offset the admittance
+      absorbs: a peg jammed in a misaligned tight bore, which the walls were still turning at 0.3–0.5°/s, was
+      ended shallow by the settle; a seated peg turns at under 0.05°/s.
     * ``press``: how the learned normal force meets the z spring's. ``"max"``: the tool presses with the larger
       of the two — the learned press is tracked only as far as the spring, held up by a surface the plan runs
       below, does not press already (the plan's own press and the learned one are not counted twice);
@@ -122,6 +127,8 @@ class HybridSettings:
     settle_s: float = DEFAULT_SETTLE_S
     force_reference: str = "learned"
     rotational: RotationalGains | None = None
+    turning_rad_s: float = 0.002
+    turn_wait_s: float = 10.0
     press: str = "max"
     friction: float = DEFAULT_FRICTION
 
@@ -303,6 +310,7 @@ class Hybrid:
         self.done = False
         self.rot = None if st.rotational is None else RotationalAdmittance(st.rotational, dt)
         self.velocity_step = VelocityStepLimit(TickLimits.of(robot).amax, dt)
+        self.turn_wait = 0  # ticks the settle waited for the rotational admittance's turn
         # from the sensor origin to the tool point, in tool0 axes (the TCP frame has tool0's axes)
         tcp = np.asarray(getattr(robot, "tcp", scenario.TCP_DEFAULT), dtype=float)
         self.sensor_to_tcp = tcp - np.array([0.0, 0.0, scenario.FT_OFFSET_Z])
@@ -373,6 +381,20 @@ class Hybrid:
         else:
             self.s = min(T, self.s + self.dt * rate)
 
+    def advance_or_wait(self, rate: float) -> None:
+        """:meth:`advance`, unless the plan is at its end and the rotational admittance still turns the tool
+        (``turning_rad_s``, within ``turn_wait_s``): then the settle waits for the turn."""
+        st = self.settings
+        if (
+            self.rot is not None
+            and self.s >= self.traj.duration
+            and self.turn_wait * self.dt < st.turn_wait_s
+            and float(np.linalg.norm(self.rot.w)) > st.turning_rad_s
+        ):
+            self.turn_wait += 1
+        else:
+            self.advance(rate)
+
     def step(self, tick: Tick) -> Command | End:
         if self.done:
             return End()
@@ -387,11 +409,11 @@ class Hybrid:
         q, qd = self.map.joints(self.s, dx, dv, rate)
         phase = PHASE_SETTLE if self.s >= self.traj.duration else PHASE_TRACK
         cmd = Command(q, self.velocity_step(qd), self.s, rate, dx[:3].copy(), phase)
-        self.advance(rate)
+        self.advance_or_wait(rate)
         return cmd
 
     def result(self) -> dict[str, Any]:
-        return {}
+        return {} if self.rot is None else {"turn_wait_s": self.turn_wait * self.dt}
 
 
 def make(settings: dict[str, Any]) -> Hybrid:

@@ -74,11 +74,6 @@ class SearchSettings:
     depth_m: float | None = None
     max_depth_shift_m: float = 0.0
     gate_m: float = 0.005
-    #: with the rotational admittance: the settle at the plan's end waits while the admittance still turns the
-    #: peg faster than ``turning_rad_s``, for at most ``turn_wait_s`` (a jammed peg the walls still turn is
-    #: not done: 0.5°/s at 0.3 N·m; a seated one turns at under 0.05°/s)
-    turning_rad_s: float = 0.002
-    turn_wait_s: float = 10.0
     seed: int = 0
     hybrid: HybridSettings = field(default_factory=HybridSettings)
 
@@ -222,7 +217,6 @@ class Search(Hybrid):
         self.t_phase = 0.0
         self.path_m = 0.0
         self.rejected = 0
-        self.turn_wait = 0  # ticks the settle waited for the rotational admittance's turn
         self.rejected_at: np.ndarray | None = None  # where the attractor was at the last rejected candidate
         self.found_xy: list[float] | None = None
         self.lateral_at_drop: list[float] | None = None
@@ -427,18 +421,8 @@ class Search(Hybrid):
         # HybridSettings.rotational, as in every phase before)
         self.rotate(tick.q, wf, dx, dv)
         cmd = self._command(dx, dv, rate, PHASE_SETTLE if self.s >= self.traj.duration else PHASE_INSERT)
-        if self._still_turning():
-            self.turn_wait += 1  # the settle waits for the turn (the plan is at its end: nothing else moves)
-        else:
-            self.advance(rate)
+        self.advance_or_wait(rate)  # with the rotational admittance the settle waits for the turn
         return cmd
-
-    def _still_turning(self) -> bool:
-        """At the plan's end, is the rotational admittance still turning the peg (within the wait)?"""
-        st = self.search
-        if self.rot is None or self.s < self.traj.duration or self.turn_wait * self.dt >= st.turn_wait_s:
-            return False
-        return float(np.linalg.norm(self.rot.w)) > st.turning_rad_s
 
     def result(self) -> dict[str, Any]:
         found = self.t_found is not None and self.t_contact is not None
