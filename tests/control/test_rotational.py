@@ -9,11 +9,35 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmpctl.control.admittance import RotationalAdmittance, RotationalGains, torque_about
+from dmpctl.control.admittance import (
+    RotationalAdmittance,
+    RotationalGains,
+    default_rotational_gains,
+    torque_about,
+)
+from dmpctl.control.loop import PHASE_APPROACH, PHASE_INSERT, End, Tick
+from dmpctl.control.plan import JointTrajectory, Plan
+from dmpctl.control.strategies.hybrid import Hybrid, HybridSettings
+from dmpctl.control.strategies.search import Search, SearchSettings
 from dmpctl.dmp.lie import so3_exp, so3_log
+from dmpctl.robot.model import RobotModel
+from dmpctl.sim.scene import Q_REF
 
 DT = 0.01
 WIDE = dict(max_angle=3.0, max_rate=10.0, max_accel=1e6)
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return RobotModel.load()
+
+
+@pytest.fixture(scope="module")
+def still() -> Plan:
+    """A plan that holds the robot at Q_REF for 1 s (no force profile)."""
+    t = np.arange(0, 1.0001, DT)
+    Q = np.repeat(Q_REF[None], len(t), 0)
+    return Plan(0, JointTrajectory(t, Q, np.zeros_like(Q)))
 
 
 def test_a_constant_torque_turns_at_the_continuous_solution():
@@ -81,24 +105,12 @@ def test_torque_about_a_point_removes_the_lever_of_the_force():
     np.testing.assert_allclose(torque_about(pure, r), pure[3:])
 
 
-def test_hybrid_adds_the_rotation_only_when_asked(monkeypatch):
-    from dmpctl.control.admittance import default_rotational_gains
-    from dmpctl.control.plan import JointTrajectory, Plan
-    from dmpctl.control.strategies.hybrid import Hybrid, HybridSettings
-    from dmpctl.robot.model import RobotModel
-    from dmpctl.sim.scene import Q_REF
-
-    robot = RobotModel.load()
-    t = np.arange(0, 1.0001, DT)
-    Q = np.repeat(Q_REF[None], len(t), 0)
-    traj = JointTrajectory(t, Q, np.zeros_like(Q))
+def test_hybrid_adds_the_rotation_only_when_asked(robot, still):
     twist = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5])  # 0.5 N·m about base z, no force
-    from dmpctl.control.loop import Tick
-
     finals = {}
     for on in (False, True):
         h = Hybrid(HybridSettings(rotational=default_rotational_gains() if on else None))
-        h.begin(Plan(0, traj), robot, DT)
+        h.begin(still, robot, DT)
         for k in range(50):
             cmd = h.step(Tick(k, k * DT, Q_REF, twist))
         finals[on] = robot.fk(cmd.q)
@@ -109,28 +121,16 @@ def test_hybrid_adds_the_rotation_only_when_asked(monkeypatch):
     assert np.linalg.norm(finals[True][0] - p0) < 1e-6  # about the tool point: it does not move
 
 
-def test_search_turns_before_the_bore_too_when_asked():
+def test_search_turns_before_the_bore_too_when_asked(robot, still):
     """The search with the rotational admittance turns by the torque about the tip from its first tick (a
     misaligned peg may enter the bore and jam during the approach, which the insert phase never reaches);
     without it the tool's orientation is the plan's."""
-    from dmpctl.control.admittance import default_rotational_gains
-    from dmpctl.control.loop import PHASE_APPROACH, Tick
-    from dmpctl.control.plan import JointTrajectory, Plan
-    from dmpctl.control.strategies.hybrid import HybridSettings
-    from dmpctl.control.strategies.search import Search, SearchSettings
-    from dmpctl.robot.model import RobotModel
-    from dmpctl.sim.scene import Q_REF
-
-    robot = RobotModel.load()
-    t = np.arange(0, 1.0001, DT)
-    Q = np.repeat(Q_REF[None], len(t), 0)
-    traj = JointTrajectory(t, Q, np.zeros_like(Q))
     tilt_torque = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0])  # 0.3 N·m about base x, no force
     finals = {}
     for on in (False, True):
         hybrid = HybridSettings(rotational=default_rotational_gains() if on else None)
         s = Search(SearchSettings(hybrid=hybrid))
-        s.begin(Plan(0, traj), robot, DT)
+        s.begin(still, robot, DT)
         for k in range(50):
             cmd = s.step(Tick(k, k * DT, Q_REF, tilt_torque))
             assert cmd.phase == PHASE_APPROACH
@@ -152,25 +152,16 @@ def test_search_turns_before_the_bore_too_when_asked():
         (0.5, None),  # turning at 0.012 rad/s: until the turn stops at the ±3° limit, then the settle
     ],
 )
-def test_the_settle_waits_while_the_rotational_admittance_still_turns_the_peg(strategy, torque_nm, expect_s):
+def test_the_settle_waits_while_the_rotational_admittance_still_turns_the_peg(
+    robot, still, strategy, torque_nm, expect_s
+):
     """At the plan's end the settle (1.5 s) waits while the admittance turns the peg faster than 0.002 rad/s,
     for at most 10 s: a jammed peg the walls still turn is not done (hybrid, and the search's insertion)."""
-    from dmpctl.control.admittance import default_rotational_gains
-    from dmpctl.control.loop import PHASE_INSERT, End, Tick
-    from dmpctl.control.plan import JointTrajectory, Plan
-    from dmpctl.control.strategies.hybrid import Hybrid, HybridSettings
-    from dmpctl.control.strategies.search import Search, SearchSettings
-    from dmpctl.robot.model import RobotModel
-    from dmpctl.sim.scene import Q_REF
-
-    robot = RobotModel.load()
-    t = np.arange(0, 1.0001, DT)
-    Q = np.repeat(Q_REF[None], len(t), 0)
     gains = default_rotational_gains()
     hybrid = HybridSettings(rotational=gains)
     s = Hybrid(hybrid) if strategy == "hybrid" else Search(SearchSettings(hybrid=hybrid))
-    s.begin(Plan(0, JointTrajectory(t, Q, np.zeros_like(Q))), robot, DT)
-    s.s = float(t[-1])  # the plan at its end
+    s.begin(still, robot, DT)
+    s.s = float(still.trajectory.t[-1])  # the plan at its end
     if strategy == "search":
         s.phase = PHASE_INSERT  # inserted
     wrench = np.array([0.0, 0.0, 0.0, torque_nm, 0.0, 0.0])
