@@ -21,14 +21,17 @@ from typing import Any
 PEG_MM = 10.2
 
 
-def success_peaks(sweep: Path, strategy: str) -> list[float]:
-    """Peak force [N] of every successful episode of ``strategy`` in the sweep (an iterative strategy's last
-    attempt)."""
+def success_peaks(sweep: Path) -> dict[str, list[float]]:
+    """Per strategy, the peak force [N] of every successful episode in the sweep (an iterative strategy's last
+    attempt), sorted."""
     from dmpctl.stages.sweep import read_episodes
 
-    eps = read_episodes(sweep / "episodes.jsonl", repair=False)
-    return [float(e["rows"][-1]["peak_force_n"]) for key, e in eps.items()
-            if key[3] == strategy and e["rows"][-1]["success"]]  # fmt: skip
+    peaks: dict[str, list[float]] = {}
+    for (_, _, _, strategy), e in read_episodes(sweep / "episodes.jsonl", repair=False).items():
+        last = e["rows"][-1]
+        if last["success"]:
+            peaks.setdefault(strategy, []).append(float(last["peak_force_n"]))
+    return {k: sorted(v) for k, v in peaks.items()}
 
 
 def load(out: Path) -> list[dict[str, Any]]:
@@ -39,12 +42,13 @@ def load(out: Path) -> list[dict[str, Any]]:
         group, name = path.parent.parent.name, path.parent.name
         settings = doc["settings"]
         m = re.fullmatch(r"tilt(\d+(?:\.\d+)?)", group)
+        all_peaks = success_peaks(path.parent)
         for s in doc["strategies"]:
             mine = [r for r in doc["summary"] if r["strategy"] == s]
             pooled = next(r for r in mine if r["radius_mm"] == "all")
             radii = [r for r in mine if r["radius_mm"] != "all"]
             worst = min(radii, key=lambda r: r["rate"])
-            peaks = sorted(success_peaks(path.parent, s))
+            peaks = all_peaks.get(s, [])
             rows.append({
                 "group": group, "sweep": name,
                 "strategy": s + (" + rotational" if settings.get("rotational") else "")
